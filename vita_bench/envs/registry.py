@@ -1,0 +1,54 @@
+"""The task table and its Gymnasium registration."""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from vita_bench.envs.expert import Expert
+from vita_bench.envs.spec import TaskSpec
+from vita_bench.errors import UsageError
+
+TASKS: dict[str, TaskSpec] = {}
+
+
+def register_task(spec: TaskSpec) -> TaskSpec:
+    """Add a task to the table and register ``vita_bench/<name>-v0`` with Gymnasium."""
+    TASKS[spec.name] = spec
+    if spec.gym_id not in gym.registry:
+        gym.register(
+            id=spec.gym_id,
+            entry_point=spec.env_entry_point,
+            max_episode_steps=spec.max_episode_steps,
+            kwargs=dict(spec.env_kwargs),
+        )
+    return spec
+
+
+def get_task(name: str) -> TaskSpec:
+    if name not in TASKS:
+        raise UsageError(f"unknown task {name!r}; valid tasks: {', '.join(sorted(TASKS))}")
+    return TASKS[name]
+
+
+def make_env(name: str, **kwargs: Any) -> gym.Env:
+    """``gymnasium.make`` for a task by its short name (``PushT``)."""
+    return gym.make(get_task(name).gym_id, **kwargs)
+
+
+def _load(entry_point: str):
+    module, _, attr = entry_point.partition(":")
+    return getattr(importlib.import_module(module), attr)
+
+
+def make_expert(name: str, env: gym.Env, seed: int | None = None) -> Expert:
+    """The scripted expert of a task, bound to ``env`` (wrapped or not)."""
+    expert_cls = _load(get_task(name).expert_entry_point)
+    return expert_cls(env.unwrapped, np.random.default_rng(seed))
+
+
+# Task families register themselves on import.
+from vita_bench.envs import pusht  # noqa: E402,F401

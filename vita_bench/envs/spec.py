@@ -1,0 +1,48 @@
+"""Task specifications: what every vita-bench task declares about itself."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """Static facts about one task.
+
+    Everything the demo generator, the trainer and the evaluator need to know about a task
+    without building its environment lives here.
+    """
+
+    name: str
+    family: str
+    env_entry_point: str
+    """``"module:Class"`` of the Gymnasium environment."""
+    expert_entry_point: str
+    """``"module:Class"`` of the scripted expert (an :class:`~vita_bench.envs.expert.Expert`)."""
+    action_dim: int
+    state_dim: int
+    """Dimension of ``obs["agent_pos"]``."""
+    env_state_dim: int
+    """Dimension of ``obs["environment_state"]``."""
+    fps: float
+    """Policy (environment step) rate in Hz."""
+    max_episode_steps: int
+    camera: str
+    """Default camera: the key of ``obs["pixels"]`` that policies see."""
+    image_size: tuple[int, int]
+    """Default (height, width) of the camera image."""
+    paper_demos: int
+    """Number of demonstrations the VITA paper trains on."""
+    default_train_steps: int
+    """Training budget used when ``vita-bench eval`` has to train a checkpoint itself."""
+    success_metric: str = "is_success"
+    extra_metrics: tuple[str, ...] = ()
+    """Per-step ``info`` keys whose episode maximum the evaluator reports (e.g. ``coverage``)."""
+    store_info_keys: tuple[str, ...] = ()
+    """Per-step ``info`` keys the demo store keeps beside the observation (PushT: ``state``)."""
+    env_kwargs: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def gym_id(self) -> str:
+        return f"vita_bench/{self.name}-v0"
