@@ -36,12 +36,18 @@ class TaskSpec:
     """Number of demonstrations the VITA paper trains on."""
     default_train_steps: int
     """Training budget used when ``vita-bench eval`` has to train a checkpoint itself."""
+    crop_shape: tuple[int, int] | None = None
+    """Random-crop size for image policies; default 87.5% of each side (PushT: 96 -> 84)."""
     success_metric: str = "is_success"
     extra_metrics: tuple[str, ...] = ()
     """Per-step ``info`` keys whose episode maximum the evaluator reports (e.g. ``coverage``)."""
     store_info_keys: tuple[str, ...] = ()
     """Per-step ``info`` keys the demo store keeps beside the observation (PushT: ``state``)."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def policy_crop_shape(self) -> tuple[int, int]:
+        return self.crop_shape or (round(0.875 * self.image_size[0]), round(0.875 * self.image_size[1]))
 
     @property
     def gym_id(self) -> str:

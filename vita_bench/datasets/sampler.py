@@ -1,0 +1,69 @@
+"""Training windows over an episode store: one observation, the next ``horizon`` actions.
+
+Indices past an episode's end are clamped to its last frame (the last action repeats) and marked in
+``action_is_pad``. The last ``horizon - n_action_steps - n_obs_steps + 1`` frames of an episode are
+never window starts, as in the reference code.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import numpy as np
+
+from vita_bench.datasets.observation import check_obs_mode, state_keys
+from vita_bench.datasets.store import EpisodeStore
+
+
+class WindowSampler:
+    def __init__(
+        self,
+        store: EpisodeStore,
+        obs_mode: str,
+        horizon: int = 16,
+        n_action_steps: int = 8,
+        n_obs_steps: int = 1,
+        image_key: str = "img",
+    ):
+        self.obs_mode = check_obs_mode(obs_mode)
+        self.horizon = horizon
+        self.image_key = image_key
+        self.state = np.concatenate(
+            [np.asarray(store.data[k], dtype=np.float32) for k in state_keys(obs_mode)], axis=-1
+        )
+        self.action = np.asarray(store.data["action"], dtype=np.float32)
+        self.images = store.data[image_key] if obs_mode == "image" else None
+        if obs_mode == "image" and self.images is None:
+            raise KeyError(f"image observations need data/{image_key} in the store")
+        drop = max(horizon - n_action_steps - n_obs_steps + 1, 0)
+        starts, last = [], []
+        for start, end in store.episode_bounds():
+            stop = max(end - drop, start + 1)
+            starts.append(np.arange(start, stop))
+            last.append(np.full(stop - start, end - 1))
+        self.starts = np.concatenate(starts)
+        self.episode_last = np.concatenate(last)
+
+    def __len__(self) -> int:
+        return len(self.starts)
+
+    def batch(self, positions: np.ndarray) -> dict[str, np.ndarray]:
+        """The windows starting at ``self.starts[positions]``."""
+        t0 = self.starts[positions]
+        steps = t0[:, None] + np.arange(self.horizon)[None, :]
+        last = self.episode_last[positions][:, None]
+        out = {
+            "state": self.state[t0],
+            "action": self.action[np.minimum(steps, last)],
+            "action_is_pad": steps > last,
+        }
+        if self.images is not None:
+            out["image"] = np.asarray(self.images[t0])
+        return out
+
+    def iterate(self, batch_size: int, rng: np.random.Generator) -> Iterator[dict[str, np.ndarray]]:
+        """Endless batches; start indices are reshuffled every epoch."""
+        while True:
+            order = rng.permutation(len(self))
+            for i in range(0, len(order) - batch_size + 1 if len(order) >= batch_size else 1, batch_size):
+                yield self.batch(order[i : i + batch_size])

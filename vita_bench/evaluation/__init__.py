@@ -1,0 +1,1 @@
+"""Evaluation: rollouts in vector envs, success statistics, latency and peak memory."""

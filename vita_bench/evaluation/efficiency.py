@@ -1,0 +1,116 @@
+"""Inference latency and peak memory, measured the same way for every policy.
+
+Peak memory is the peak of bytes held by tensors allocated *during* the measured call (weights and
+inputs that already exist do not count). On CUDA that is ``torch.cuda.max_memory_allocated`` minus
+the allocation before the call. On the CPU, PyTorch keeps no allocator statistics, so a
+``TorchDispatchMode`` records the storage of every tensor an operator returns and releases it when
+the storage is freed (a finalizer on the storage object): the same quantity, counted from tensors.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+import weakref
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+from torch import nn
+from torch.utils._python_dispatch import TorchDispatchMode
+from torch.utils._pytree import tree_flatten
+
+
+@dataclass
+class Latency:
+    median_ms: float
+    p90_ms: float
+    calls: int
+
+
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+@torch.no_grad()
+def measure_latency(fn: Callable[[], object], device: torch.device, warmup: int = 10, calls: int = 100) -> Latency:
+    """Median and p90 wall time of ``fn()`` in milliseconds, synchronized on CUDA."""
+    for _ in range(warmup):
+        fn()
+    _sync(device)
+    times = []
+    for _ in range(calls):
+        t0 = time.perf_counter()
+        fn()
+        _sync(device)
+        times.append(1e3 * (time.perf_counter() - t0))
+    times.sort()
+    return Latency(statistics.median(times), times[min(len(times) - 1, int(round(0.9 * (len(times) - 1))))], calls)
+
+
+class _TensorBytes(TorchDispatchMode):
+    """Tracks live bytes of storages created while active."""
+
+    def __init__(self):
+        super().__init__()
+        self.current = 0
+        self.peak = 0
+        self._live: set[int] = set()
+
+    def _release(self, key: int, nbytes: int) -> None:
+        if key in self._live:
+            self._live.discard(key)
+            self.current -= nbytes
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        out = func(*args, **(kwargs or {}))
+        # Views and in-place results share an input's storage: nothing new was allocated.
+        inputs = {
+            id(t.untyped_storage()) for t in tree_flatten((args, kwargs))[0] if isinstance(t, torch.Tensor)
+        }
+        for t in tree_flatten(out)[0]:
+            if isinstance(t, torch.Tensor) and t.device.type == "cpu":
+                storage = t.untyped_storage()
+                key, nbytes = id(storage), storage.nbytes()
+                if key in self._live or key in inputs or nbytes == 0:
+                    continue
+                self._live.add(key)
+                self.current += nbytes
+                self.peak = max(self.peak, self.current)
+                weakref.finalize(storage, self._release, key, nbytes)
+        return out
+
+
+def peak_memory_bytes(fn: Callable[[], object], device: torch.device) -> int:
+    """Peak bytes allocated by tensors during one ``fn()`` call (see module docstring)."""
+    if device.type == "cuda":
+        _sync(device)
+        torch.cuda.reset_peak_memory_stats(device)
+        base = torch.cuda.memory_allocated(device)
+        fn()
+        _sync(device)
+        return int(torch.cuda.max_memory_allocated(device) - base)
+    tracker = _TensorBytes()
+    with tracker:
+        result = fn()
+        del result
+    return int(tracker.peak)
+
+
+MEMORY_METHOD = {
+    "cuda": "torch.cuda.max_memory_allocated minus allocation before the call",
+    "cpu": "tensor storage bytes tracked by a TorchDispatchMode (peak of live bytes during the call)",
+}
+
+
+def count_parameters(modules: list[nn.Module] | nn.Module) -> int:
+    if isinstance(modules, nn.Module):
+        modules = [modules]
+    seen, total = set(), 0
+    for m in modules:
+        for p in m.parameters():
+            if id(p) not in seen:
+                seen.add(id(p))
+                total += p.numel()
+    return total

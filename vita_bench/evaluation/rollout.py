@@ -1,0 +1,124 @@
+"""Policy rollouts in Gymnasium vector envs with fixed episode seeds.
+
+Episode k runs with seed ``seed + k`` whichever worker runs it, so a seed fixes the result. Each
+worker slot executes ``n_action_steps`` actions of a predicted chunk before asking for a new one
+(receding horizon); slots that need a chunk at the same step are batched into one inference call.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from functools import partial
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv
+from tqdm import tqdm
+
+from vita_bench.datasets.observation import policy_observation
+from vita_bench.envs import get_task, make_env
+from vita_bench.errors import UsageError
+
+
+@dataclass
+class RolloutResult:
+    seeds: list[int]
+    successes: list[bool]
+    metrics: dict[str, list[float]] = field(default_factory=dict)
+    """Per-episode maximum of each of the task's ``extra_metrics``."""
+    lengths: list[int] = field(default_factory=list)
+
+    @property
+    def n(self) -> int:
+        return len(self.successes)
+
+    @property
+    def success_rate(self) -> float:
+        return float(np.mean(self.successes)) if self.successes else 0.0
+
+
+def _index(obs, rows):
+    if isinstance(obs, dict):
+        return {k: _index(v, rows) for k, v in obs.items()}
+    return obs[rows]
+
+
+def make_vector_env(task: str, num_envs: int, render_pixels: bool, vectorization: str) -> gym.vector.VectorEnv:
+    fns = [partial(make_env, task, render_pixels=render_pixels) for _ in range(num_envs)]
+    if vectorization == "async" and num_envs > 1:
+        return AsyncVectorEnv(fns, autoreset_mode=AutoresetMode.DISABLED)
+    if vectorization in ("sync", "async"):
+        return SyncVectorEnv(fns, autoreset_mode=AutoresetMode.DISABLED)
+    raise UsageError(f"unknown vectorization {vectorization!r}; valid: async, sync")
+
+
+def run_episodes(
+    predict,
+    task: str,
+    obs_mode: str,
+    n_episodes: int,
+    seed: int,
+    num_envs: int = 25,
+    vectorization: str = "async",
+    progress: bool = True,
+) -> RolloutResult:
+    """Roll out ``predict`` (policy observation batch -> (B, n_steps, D) actions) on seeded episodes."""
+    if n_episodes < 1:
+        raise UsageError("--episodes must be at least 1")
+    spec = get_task(task)
+    num_envs = max(1, min(num_envs, n_episodes))
+    seeds = [seed + k for k in range(n_episodes)]
+    envs = make_vector_env(task, num_envs, obs_mode == "image", vectorization)
+    noop = np.asarray(np.clip(np.zeros(envs.single_action_space.shape), envs.single_action_space.low,
+                              envs.single_action_space.high), dtype=envs.single_action_space.dtype)
+    pending = deque(range(n_episodes))
+    slot_episode: list[int | None] = [None] * num_envs
+    queues = [deque() for _ in range(num_envs)]
+    successes = [False] * n_episodes
+    metrics = {m: [0.0] * n_episodes for m in spec.extra_metrics}
+    lengths = [0] * n_episodes
+    idle_seed = seed + n_episodes  # slots with no episode left replay a throwaway episode
+
+    def assign(mask: np.ndarray) -> dict:
+        reset_seeds = []
+        for i in range(num_envs):
+            if mask[i]:
+                slot_episode[i] = pending.popleft() if pending else None
+                queues[i].clear()
+            ep = slot_episode[i]
+            reset_seeds.append(seeds[ep] if ep is not None else idle_seed)
+        obs, _ = envs.reset(seed=reset_seeds, options={"reset_mask": mask})
+        return obs
+
+    bar = tqdm(total=n_episodes, desc=f"eval {task}", unit="ep", disable=not progress)
+    try:
+        obs = assign(np.ones(num_envs, dtype=bool))
+        while any(ep is not None for ep in slot_episode):
+            need = [i for i in range(num_envs) if slot_episode[i] is not None and not queues[i]]
+            if need:
+                chunk = predict(policy_observation(_index(obs, need), obs_mode, spec.camera))
+                for row, i in enumerate(need):
+                    queues[i].extend(chunk[row])
+            actions = np.stack([queues[i].popleft() if queues[i] else noop for i in range(num_envs)])
+            obs, _, terminated, truncated, info = envs.step(actions.astype(noop.dtype))
+            done = np.zeros(num_envs, dtype=bool)
+            for i, ep in enumerate(slot_episode):
+                if ep is None:
+                    done[i] = terminated[i] or truncated[i]
+                    continue
+                lengths[ep] += 1
+                successes[ep] = successes[ep] or bool(info["is_success"][i])
+                for m in metrics:
+                    metrics[m][ep] = max(metrics[m][ep], float(info[m][i]))
+                if terminated[i] or truncated[i]:
+                    done[i] = True
+                    bar.update(1)
+            if done.any():
+                obs_new = assign(done)
+                obs = obs_new
+            bar.set_postfix(success=f"{sum(successes)}/{n_episodes}")
+    finally:
+        bar.close()
+        envs.close()
+    return RolloutResult(seeds, successes, metrics, lengths)

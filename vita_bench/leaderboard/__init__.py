@@ -1,0 +1,1 @@
+"""Results store and leaderboard: evaluation rows -> aggregated CSV (pandas)."""

@@ -1,0 +1,1 @@
+"""Building blocks shared by the built-in policies (and available to plugins)."""

@@ -1,0 +1,46 @@
+"""Small network pieces shared by several policies."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+
+def sinusoidal_embedding(t: torch.Tensor, dim: int) -> torch.Tensor:
+    """[sin(t f) | cos(t f)] with f_i = exp(-i ln(1e4) / (dim/2 - 1)); ``t`` used as given."""
+    half = dim // 2
+    freqs = torch.exp(-math.log(10000.0) * torch.arange(half, device=t.device, dtype=torch.float32) / (half - 1))
+    angles = t.float().reshape(-1, 1) * freqs.reshape(1, -1)
+    return torch.cat([angles.sin(), angles.cos()], dim=-1)
+
+
+class TimeEmbedding(nn.Module):
+    """Sinusoid of a flow time in [0, 1] (or a diffusion step), then Linear-Mish-Linear."""
+
+    def __init__(self, out_dim: int, sinusoid_dim: int = 256, hidden_dim: int | None = None):
+        super().__init__()
+        self.sinusoid_dim = sinusoid_dim
+        hidden_dim = hidden_dim or 4 * out_dim
+        self.mlp = nn.Sequential(nn.Linear(sinusoid_dim, hidden_dim), nn.Mish(), nn.Linear(hidden_dim, out_dim))
+
+    def forward(self, t: torch.Tensor) -> torch.Tensor:
+        return self.mlp(sinusoidal_embedding(t, self.sinusoid_dim))
+
+
+class Mlp(nn.Module):
+    """Linear -> GELU -> Linear (the timm ``Mlp`` shape)."""
+
+    def __init__(self, dim: int, hidden_dim: int, out_dim: int | None = None, approximate: str = "none"):
+        super().__init__()
+        self.fc1 = nn.Linear(dim, hidden_dim)
+        self.act = nn.GELU(approximate=approximate)
+        self.fc2 = nn.Linear(hidden_dim, out_dim or dim)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.fc2(self.act(self.fc1(x)))
+
+
+def modulate(x: torch.Tensor, shift: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
+    return x * (1 + scale) + shift

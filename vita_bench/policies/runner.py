@@ -1,0 +1,123 @@
+"""Shared execution around any policy: normalization, devices, output checks.
+
+A :class:`PolicyRunner` owns a :class:`~vita_bench.policies.base.Policy` and the
+:class:`~vita_bench.datasets.normalization.Normalizer` of its task. Policies never see raw data.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+from vita_bench.datasets.normalization import Normalizer
+from vita_bench.datasets.observation import check_obs_mode, state_stats
+from vita_bench.envs import get_task
+from vita_bench.errors import PluginError, UsageError
+from vita_bench.policies.base import Policy, PolicySpec
+from vita_bench.policies.config import build_config
+from vita_bench.policies.registry import load_policy_class
+
+
+def resolve_device(device: str) -> torch.device:
+    if device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
+        raise UsageError(f"unknown device {device!r}; valid devices: auto, cpu, cuda")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise UsageError("--device cuda was asked for, but CUDA is not available here; use --device auto or cpu")
+    return torch.device(device)
+
+
+def make_policy_spec(task: str, obs_mode: str, horizon: int = 16, n_action_steps: int = 8) -> PolicySpec:
+    t = get_task(task)
+    check_obs_mode(obs_mode)
+    state_dim = t.state_dim + (t.env_state_dim if obs_mode == "state" else 0)
+    image_shape = (3, *t.image_size) if obs_mode == "image" else None
+    return PolicySpec(
+        task=task,
+        obs_mode=obs_mode,
+        action_dim=t.action_dim,
+        state_dim=state_dim,
+        image_shape=image_shape,
+        crop_shape=t.policy_crop_shape if obs_mode == "image" else None,
+        horizon=horizon,
+        n_action_steps=n_action_steps,
+    )
+
+
+class PolicyRunner(nn.Module):
+    def __init__(self, policy: Policy, stats: dict):
+        super().__init__()
+        self.policy = policy
+        self.spec = policy.spec
+        self.normalizer = Normalizer(
+            {"state": state_stats(stats, self.spec.obs_mode), "action": stats["action"]},
+            mode=policy.normalization,
+        )
+
+    @property
+    def device(self) -> torch.device:
+        return self.normalizer.action_offset.device
+
+    def observation(self, obs: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+        """Policy observation (numpy, as from the sampler or env) -> normalized tensors."""
+        out = {"state": self.normalizer.normalize("state", torch.as_tensor(obs["state"], device=self.device))}
+        if "image" in obs and self.spec.obs_mode == "image":
+            image = torch.as_tensor(obs["image"], device=self.device)
+            out["image"] = image.permute(0, 3, 1, 2).float().div_(255.0)
+        return out
+
+    def training_batch(self, batch: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
+        out = self.observation(batch)
+        out["action"] = self.normalizer.normalize("action", torch.as_tensor(batch["action"], device=self.device))
+        out["action_is_pad"] = torch.as_tensor(batch["action_is_pad"], device=self.device)
+        return out
+
+    def check_chunk(self, chunk, batch_size: int) -> torch.Tensor:
+        """A plugin's output must be a finite (B, horizon, action_dim) tensor."""
+        expected = (batch_size, self.spec.horizon, self.spec.action_dim)
+        name = getattr(self.policy, "name", type(self.policy).__name__)
+        if not isinstance(chunk, torch.Tensor) or tuple(chunk.shape) != expected:
+            got = tuple(chunk.shape) if isinstance(chunk, torch.Tensor) else type(chunk).__name__
+            raise PluginError(f"policy {name!r} returned an action chunk of shape {got}; expected {expected}")
+        if not torch.isfinite(chunk).all():
+            raise PluginError(f"policy {name!r} returned non-finite actions (NaN or inf)")
+        return chunk
+
+    @torch.no_grad()
+    def predict_actions(self, obs: dict[str, np.ndarray]) -> np.ndarray:
+        """Unnormalized actions to execute, (B, n_action_steps, action_dim)."""
+        tensors = self.observation(obs)
+        batch_size = len(tensors["state"])
+        try:
+            chunk = self.policy.predict_chunk(tensors)
+        except PluginError:
+            raise
+        except Exception as exc:
+            raise PluginError(f"policy {self.policy.name!r} raised during inference: {type(exc).__name__}: {exc}") from exc
+        chunk = self.check_chunk(chunk, batch_size)[:, : self.spec.n_action_steps]
+        return self.normalizer.unnormalize("action", chunk.float()).cpu().numpy()
+
+
+def build_runner(
+    policy_name: str,
+    task: str,
+    obs_mode: str,
+    stats: dict,
+    preset: str | None = None,
+    overrides: dict[str, str] | None = None,
+    config=None,
+) -> PolicyRunner:
+    """A fresh policy for a task from its registered name, preset and ``--set`` overrides."""
+    policy_class = load_policy_class(policy_name)
+    if config is None:
+        config = build_config(policy_class.config_class, preset, overrides)
+    spec = make_policy_spec(task, obs_mode)
+    try:
+        policy = policy_class(config, spec)
+    except UsageError:
+        raise
+    except Exception as exc:
+        raise PluginError(f"policy {policy_name!r} failed to build: {type(exc).__name__}: {exc}") from exc
+    return PolicyRunner(policy, stats)

@@ -1,0 +1,49 @@
+"""VITA's configuration; defaults are the paper's (Table of VITA hyperparameters)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from vita_bench.policies.config import PolicyConfig
+
+
+@dataclass
+class VITAConfig(PolicyConfig):
+    variant: str = "mlp"
+    """``"mlp"``: vector features and the MLP flow net (the paper's main VITA)."""
+    latent_dim: int = 512
+    """Shared by the vision head, the action autoencoder and the flow net."""
+    flow_layers: int = 4
+    flow_mlp_ratio: float = 4.0
+    time_sinusoid_dim: int = 256
+    encoder_layers: int = 4
+    """Strided Conv1d layers of the action encoder; the horizon must divide by 2**encoder_layers."""
+    decoder_blocks: int = 4
+    euler_steps: int = 6
+    ot_pairing: bool = True
+    """Exact minibatch OT re-pairing (OT-CFM); off gives independent CFM."""
+    sigma: float = 0.0
+    fm_weight: float = 1.0
+    ae_weight: float = 0.5
+    fld_weight: float = 0.5
+    flc_weight: float = 1.0
+    enc_contrastive_weight: float = 1e-4
+    """InfoNCE(z0, z1); the paper's 1e-4 (the reference code's main branch uses 0)."""
+    flow_contrastive_weight: float = 0.0
+    contrastive_temperature: float = 0.07
+    variational: bool = False
+    """Action VAE ablation: the encoder predicts (mu, log var); KL weighted by ``kl_weight``."""
+    kl_weight: float = 1e-6
+
+    presets: ClassVar[dict[str, dict[str, Any]]] = {
+        # Small enough for a few thousand steps on a 2-core CPU; see README "CPU preset".
+        "cpu": {
+            "latent_dim": 256,
+            "flow_layers": 3,
+            "decoder_blocks": 2,
+            "state_hidden_dim": 256,
+            "warmup_steps": 200,
+            "lr": 3e-4,
+        },
+    }

@@ -1,0 +1,203 @@
+"""VITA: a noise-free, conditioning-free flow from the vision latent to a latent action.
+
+The observation encoder gives features; one Linear maps them to z0 (the flow source). A strided
+Conv1d encoder maps the normalized action chunk to z1 (the flow target) and an MLP decoder maps
+latents back to chunks. The flow net sees only (z_t, t): the observation enters through z0 alone.
+Loss = FM (OT-paired) + FLC (MSE of the solved latent) + FLD (L1 of its decoding, backpropagated
+through all Euler steps) + AE (L1 reconstruction) [+ InfoNCE, KL].
+"""
+
+from __future__ import annotations
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from vita_bench.errors import UsageError
+from vita_bench.policies.base import Policy, PolicySpec
+from vita_bench.policies.common.flow import euler_integrate, info_nce, linear_path, ot_pair_indices
+from vita_bench.policies.common.layers import Mlp, TimeEmbedding, modulate
+from vita_bench.policies.common.observers import make_observer
+from vita_bench.policies.vita.configuration import VITAConfig
+
+
+class ActionEncoder(nn.Module):
+    """(B, T, D) -> (B, L): [Conv1d(k5, s2) -> ReLU] x n, flatten, Linear."""
+
+    def __init__(self, action_dim: int, horizon: int, latent_dim: int, n_layers: int, variational: bool):
+        super().__init__()
+        if horizon % (2**n_layers):
+            raise UsageError(f"VITA's action encoder needs a horizon divisible by {2**n_layers}, got {horizon}")
+        convs, channels = [], action_dim
+        for _ in range(n_layers):
+            convs += [nn.Conv1d(channels, latent_dim, kernel_size=5, stride=2, padding=2), nn.ReLU()]
+            channels = latent_dim
+        self.convs = nn.Sequential(*convs)
+        self.out = nn.Linear(latent_dim * (horizon // 2**n_layers), latent_dim * (2 if variational else 1))
+        for m in self.modules():
+            if isinstance(m, (nn.Conv1d, nn.Linear)):
+                nn.init.orthogonal_(m.weight)
+                nn.init.zeros_(m.bias)
+
+    def forward(self, actions: torch.Tensor) -> torch.Tensor:
+        return self.out(self.convs(actions.transpose(1, 2)).flatten(1))
+
+
+class ActionDecoder(nn.Module):
+    """(B, L) -> (B, T, D): Linear, n MLP blocks (no residuals, no norms), Linear."""
+
+    def __init__(self, action_dim: int, horizon: int, latent_dim: int, n_blocks: int):
+        super().__init__()
+        self.shape = (horizon, action_dim)
+        self.net = nn.Sequential(
+            nn.Linear(latent_dim, latent_dim),
+            *[Mlp(latent_dim, latent_dim) for _ in range(n_blocks)],
+            nn.Linear(latent_dim, horizon * action_dim),
+        )
+        for m in self.modules():
+            if isinstance(m, nn.Linear):
+                nn.init.xavier_uniform_(m.weight)
+                nn.init.zeros_(m.bias)
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        return self.net(z).view(-1, *self.shape)
+
+
+class FlowLayer(nn.Module):
+    """x + gate * MLP(modulate(LN(x), shift, scale)), modulation from the time embedding."""
+
+    def __init__(self, dim: int, mlp_ratio: float):
+        super().__init__()
+        self.norm = nn.LayerNorm(dim, elementwise_affine=False, eps=1e-6)
+        self.mlp = Mlp(dim, int(dim * mlp_ratio), approximate="tanh")
+        self.modulation = nn.Sequential(nn.SiLU(), nn.Linear(dim, 3 * dim))
+
+    def forward(self, x: torch.Tensor, modulation: torch.Tensor) -> torch.Tensor:
+        gate, scale, shift = modulation.chunk(3, dim=-1)
+        return x + gate * self.mlp(modulate(self.norm(x), shift, scale))
+
+
+class SimpleFlowNet(nn.Module):
+    """The conditioning-free MLP velocity net v(z_t, t)."""
+
+    def __init__(self, dim: int, n_layers: int, mlp_ratio: float, sinusoid_dim: int):
+        super().__init__()
+        self.input = nn.Linear(dim, dim)
+        self.time = TimeEmbedding(dim, sinusoid_dim, hidden_dim=2 * dim)
+        self.layers = nn.ModuleList(FlowLayer(dim, mlp_ratio) for _ in range(n_layers))
+        self.output = nn.Sequential(nn.LayerNorm(dim), nn.Linear(dim, dim))
+        # As the reference: xavier everywhere (this overrides adaLN-zero), N(0, .02) for the time MLP.
+        for m in self.modules():
+            if isinstance(m, nn.Linear):
+                nn.init.xavier_uniform_(m.weight)
+                nn.init.zeros_(m.bias)
+        for m in self.time.mlp:
+            if isinstance(m, nn.Linear):
+                nn.init.normal_(m.weight, std=0.02)
+
+    def modulations(self, t: torch.Tensor) -> list[torch.Tensor]:
+        """Per-layer modulation vectors for flow times ``t``; they depend on t alone."""
+        emb = self.time(t)
+        return [layer.modulation(emb) for layer in self.layers]
+
+    def forward(self, z: torch.Tensor, t: torch.Tensor, modulations: list[torch.Tensor] | None = None):
+        mods = modulations if modulations is not None else self.modulations(t)
+        x = self.input(z)
+        for layer, mod in zip(self.layers, mods):
+            x = layer(x, mod)
+        return self.output(x)
+
+
+class VITAPolicy(Policy):
+    name = "vita"
+    config_class = VITAConfig
+
+    def __init__(self, config: VITAConfig, spec: PolicySpec):
+        super().__init__(config, spec)
+        if config.variant != "mlp":
+            raise UsageError(f"unknown VITA variant {config.variant!r}; valid variants: mlp")
+        L = config.latent_dim
+        self.observer = make_observer(spec, config)
+        self.vision_head = nn.Linear(self.observer.out_dim, L)
+        self.action_encoder = ActionEncoder(
+            spec.action_dim, spec.horizon, L, config.encoder_layers, config.variational
+        )
+        self.action_decoder = ActionDecoder(spec.action_dim, spec.horizon, L, config.decoder_blocks)
+        self.flow = SimpleFlowNet(L, config.flow_layers, config.flow_mlp_ratio, config.time_sinusoid_dim)
+        self._inference_modulations: tuple | None = None
+
+    # -- parts -----------------------------------------------------------------------------
+    def encode_observation(self, obs):
+        return self.observer(obs)
+
+    def encode_actions(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
+        """z1 and, for the variational ablation, the KL term."""
+        out = self.action_encoder(actions)
+        if not self.config.variational:
+            return out, None
+        mu, logvar = out.chunk(2, dim=-1)
+        kl = 0.5 * (mu.pow(2) + logvar.exp() - 1 - logvar).sum(-1).mean()
+        z = mu + torch.randn_like(mu) * (0.5 * logvar).exp() if self.training else mu
+        return z, kl
+
+    def solve(self, z0: torch.Tensor) -> torch.Tensor:
+        """Euler-integrate the flow from z0; differentiable in training."""
+        if self.training or torch.is_grad_enabled():
+            return euler_integrate(self.flow, z0, self.config.euler_steps)
+        mods = self._cached_modulations(z0)
+        z, dt = z0, 1.0 / self.config.euler_steps
+        for k in range(self.config.euler_steps):
+            z = z + dt * self.flow(z, None, mods[k])
+        return z
+
+    def _cached_modulations(self, z0: torch.Tensor) -> list[list[torch.Tensor]]:
+        """At inference the time grid is fixed, so its embeddings and modulations are too.
+
+        The cache is keyed on the parameters' in-place version counters, so optimizer and EMA
+        updates invalidate it.
+        """
+        params = [p for m in [self.flow.time, *(layer.modulation for layer in self.flow.layers)] for p in m.parameters()]
+        key = (z0.device, z0.dtype, tuple(p._version for p in params), tuple(id(p) for p in params))
+        if self._inference_modulations is None or self._inference_modulations[0] != key:
+            steps = self.config.euler_steps
+            t = torch.arange(steps, device=z0.device, dtype=z0.dtype) / steps
+            per_layer = self.flow.modulations(t)  # each (steps, 3L)
+            self._inference_modulations = (key, [[m[k : k + 1] for m in per_layer] for k in range(steps)])
+        return self._inference_modulations[1]
+
+    # -- interface -------------------------------------------------------------------------
+    def predict_from_features(self, features):
+        z0 = self.vision_head(features)
+        return self.action_decoder(self.solve(z0))
+
+    def compute_loss(self, batch):
+        cfg = self.config
+        actions = batch["action"]
+        z0 = self.vision_head(self.encode_observation(batch))
+        z1, kl = self.encode_actions(actions)
+
+        x0, x1 = z0, z1
+        if cfg.ot_pairing:
+            i, j = ot_pair_indices(z0, z1)
+            x0, x1 = z0[i], z1[j]
+        t = torch.rand(len(x0), device=z0.device)
+        xt, target = linear_path(x0, x1, t, cfg.sigma)
+        fm = F.mse_loss(self.flow(xt, t), target)
+
+        z1_hat = euler_integrate(self.flow, z0, cfg.euler_steps)
+        flc = F.mse_loss(z1_hat, z1)
+        fld = F.l1_loss(self.action_decoder(z1_hat), actions)
+        ae = F.l1_loss(self.action_decoder(z1), actions)
+
+        loss = cfg.fm_weight * fm + cfg.flc_weight * flc + cfg.fld_weight * fld + cfg.ae_weight * ae
+        terms = {"fm": fm, "flc": flc, "fld": fld, "ae": ae}
+        if cfg.enc_contrastive_weight:
+            terms["enc_nce"] = info_nce(z0, z1, cfg.contrastive_temperature)
+            loss = loss + cfg.enc_contrastive_weight * terms["enc_nce"]
+        if cfg.flow_contrastive_weight:
+            terms["flow_nce"] = info_nce(z0, z1_hat, cfg.contrastive_temperature)
+            loss = loss + cfg.flow_contrastive_weight * terms["flow_nce"]
+        if kl is not None:
+            terms["kl"] = kl
+            loss = loss + cfg.kl_weight * kl
+        return loss, {k: float(v.detach()) for k, v in terms.items()}

@@ -1,0 +1,1 @@
+"""Training: the loop, EMA weights, learning-rate schedule and checkpoints."""

@@ -1,0 +1,32 @@
+"""Optimizer and learning-rate schedule from a policy's config."""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from vita_bench.errors import UsageError
+from vita_bench.policies.base import Policy
+
+OPTIMIZERS = {"adamw": torch.optim.AdamW, "adam": torch.optim.Adam}
+
+
+def make_optimizer(policy: Policy) -> torch.optim.Optimizer:
+    cfg = policy.config
+    if cfg.optimizer not in OPTIMIZERS:
+        raise UsageError(f"unknown optimizer {cfg.optimizer!r}; valid: {', '.join(OPTIMIZERS)}")
+    groups = policy.parameter_groups(cfg.lr)
+    return OPTIMIZERS[cfg.optimizer](groups, lr=cfg.lr, betas=tuple(cfg.betas), eps=cfg.eps, weight_decay=cfg.weight_decay)
+
+
+def warmup_cosine(optimizer: torch.optim.Optimizer, warmup_steps: int, total_steps: int):
+    """Linear warm-up from 0, then cosine decay to 0 at ``total_steps`` (diffusers' ``cosine``)."""
+
+    def factor(step: int) -> float:
+        if step < warmup_steps:
+            return step / max(1, warmup_steps)
+        progress = (step - warmup_steps) / max(1, total_steps - warmup_steps)
+        return max(0.0, 0.5 * (1.0 + math.cos(math.pi * min(progress, 1.0))))
+
+    return torch.optim.lr_scheduler.LambdaLR(optimizer, factor)
