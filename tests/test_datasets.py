@@ -85,3 +85,24 @@ def test_normalizer_round_trip(mode):
         assert xn.min() >= -1 - 1e-6 and xn.max() <= 1 + 1e-6
     else:
         torch.testing.assert_close(xn.mean(0), torch.zeros(2), atol=1e-4, rtol=0)
+
+
+def test_diffusion_policy_pusht_replay_buffer_reads_as_a_store(tmp_path, pusht_store_path):
+    """A store in DP's PushT layout (img float, state, keypoint, action) loads with our keys."""
+    import zarr
+
+    ours = EpisodeStore.load(pusht_store_path)
+    root = zarr.open_group(str(tmp_path / "pusht_cchi_v7_replay.zarr"), mode="w")
+    data = root.create_group("data")
+    data.array("img", ours.data["img"].astype(np.float32))
+    data.array("state", ours.data["state"])
+    data.array("keypoint", np.zeros((ours.n_steps, 9, 2), dtype=np.float32))
+    data.array("action", ours.data["action"])
+    root.create_group("meta").array("episode_ends", ours.episode_ends)
+
+    loaded = EpisodeStore.load(tmp_path / "pusht_cchi_v7_replay.zarr")
+    np.testing.assert_array_equal(loaded.data["img"], ours.data["img"])
+    np.testing.assert_array_equal(loaded.data["agent_pos"], ours.data["agent_pos"])
+    # The env's own keypoints are recovered from the block pose alone.
+    np.testing.assert_allclose(loaded.data["environment_state"], ours.data["environment_state"], atol=1e-2)
+    assert set(loaded.attrs["stats"]) == {"agent_pos", "environment_state", "action"}

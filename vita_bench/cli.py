@@ -279,6 +279,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--results", default=DEFAULT_RESULTS)
     p.set_defaults(func=cmd_eval)
 
+    p = sub.add_parser("bench", help="efficiency table: parameters, latency, peak memory (Table 1)")
+    from vita_bench.evaluation import bench
+
+    bench.add_arguments(p)
+    p.set_defaults(func=bench.cmd_bench)
+
     p = sub.add_parser("leaderboard", help="results store -> leaderboard CSV")
     p.add_argument("--results", default=DEFAULT_RESULTS)
     p.add_argument("--out", default=DEFAULT_LEADERBOARD)

@@ -99,6 +99,10 @@ class EpisodeStore:
             attrs = dict(root.attrs)
         except (KeyError, ValueError, OSError, TypeError) as exc:  # zarr's own errors are ValueErrors
             raise UsageError(f"episode store {path} is unreadable ({type(exc).__name__}: {exc})") from exc
+        from vita_bench.datasets.diffusion_policy import from_diffusion_policy_pusht, is_diffusion_policy_pusht
+
+        if is_diffusion_policy_pusht(data):
+            data, attrs = from_diffusion_policy_pusht(data, attrs)
         if "action" not in data or len(ends) == 0 or ends[-1] != len(data["action"]):
             raise UsageError(f"episode store {path} is corrupt: needs data/action and meta/episode_ends that match")
         return cls(data=data, episode_ends=ends, attrs=attrs)

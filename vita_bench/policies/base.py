@@ -84,6 +84,10 @@ class Policy(nn.Module, ABC):
         """Optimizer parameter groups; override to give the backbone its own learning rate."""
         return [{"params": [p for p in self.parameters() if p.requires_grad], "lr": lr}]
 
+    def conditioning_modules(self) -> list[nn.Module]:
+        """Modules that exist only to inject the observation into the head (none for VITA)."""
+        return []
+
     def encoder_modules(self) -> list[nn.Module]:
         """The modules that form the shared observation encoder (excluded from head figures)."""
         return [m for m in (getattr(self, "observer", None),) if m is not None]
