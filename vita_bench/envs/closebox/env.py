@@ -1,0 +1,165 @@
+"""CloseBox: close the hinged lid of a box by pushing its flap (RLBench-style, MuJoCo).
+
+Scene: gymnasium-robotics' Franka Panda (position-controlled joints, gravity-compensated) at
+the origin, a table plane, and a cardboard-coloured box (primitives) whose lid is hinged on the box
+edge nearest the robot and starts open. A blue flap runs along the lid's free edge.
+
+- Control: 20 Hz (one step = 25 physics steps of 2 ms). Action (9, float32): absolute position
+  targets for the 7 arm joints and the 2 finger joints (each finger 0..0.04 m), bounded by the
+  actuators' control ranges.
+- ``agent_pos`` (9, float32): the 7 arm joint positions and the 2 finger positions.
+- ``environment_state`` (8, float32): ``[lid_angle, box_x, box_y, box_z, box_yaw, flap_x, flap_y,
+  flap_z]`` (lid angle 0 = closed, radians; positions in metres, world frame; flap = the middle
+  of the lid's free edge).
+- ``pixels`` (with ``render_pixels``): ``{"head_cam": HxWx3 uint8}``, default 128x128 (256x256 via
+  ``image_size``); a ``front`` camera is available through ``cameras``.
+- Reset (seeded): box centre x in [0.50, 0.60] m, y in [-0.10, 0.10] m, yaw in [-0.3, 0.3] rad;
+  lid open at an angle in [1.2, 1.9] rad (69-109 deg); arm at a home pose with 0.02 rad noise.
+- Success (``info["is_success"]``): lid angle below :data:`SUCCESS_ANGLE` (0.08 rad, 4.6 deg). The
+  episode terminates on success; the step limit is 200 (10 s), applied by ``TimeLimit``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import mujoco
+import numpy as np
+from gymnasium import spaces
+
+from vita_bench.envs.closebox.scene import ARM_JOINTS, FINGER_JOINTS, build_model
+from vita_bench.envs.robomimic._render import fast_renderer  # shared single-arm renderer
+
+FPS = 20
+PHYSICS_DT = 0.002
+N_SUBSTEPS = int(round(1.0 / FPS / PHYSICS_DT))
+SUCCESS_ANGLE = 0.08
+HOME = np.array([0.0, -0.84, 0.0, -2.56, 0.0, 0.15, 0.0])
+LID_RANGE = (1.2, 1.9)
+BOX_X_RANGE = (0.50, 0.60)
+BOX_Y_RANGE = (-0.10, 0.10)
+BOX_YAW_RANGE = (-0.3, 0.3)
+ENV_STATE_DIM = 8
+
+
+class CloseBoxEnv(gym.Env):
+    metadata = {"render_modes": ["rgb_array"], "render_fps": FPS}
+
+    def __init__(
+        self,
+        render_pixels: bool = True,
+        image_size: tuple[int, int] = (128, 128),
+        cameras: tuple[str, ...] | list[str] = ("head_cam",),
+        render_mode: str | None = None,
+    ):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_pixels = bool(render_pixels)
+        self.image_size = (int(image_size[0]), int(image_size[1]))
+        self.cameras = tuple(cameras)
+        self.render_mode = render_mode
+
+        self.model = build_model()
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        for cam in self.cameras:
+            if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, cam) < 0:
+                raise ValueError(f"unknown camera {cam!r}")
+        self._qadr = np.array([m.jnt_qposadr[m.joint(j).id] for j in ARM_JOINTS + FINGER_JOINTS])
+        self._lid_qadr = m.jnt_qposadr[m.joint("lid_hinge").id]
+        self._box = m.body("box").id
+        self._flap = m.site("flap_site").id
+        self._box_pos0 = m.body_pos[self._box].copy()
+
+        lo = m.actuator_ctrlrange[:, 0].astype(np.float32)
+        hi = m.actuator_ctrlrange[:, 1].astype(np.float32)
+        self.action_space = spaces.Box(lo, hi, dtype=np.float32)
+        obs_spaces: dict[str, spaces.Space] = {
+            "agent_pos": spaces.Box(-np.inf, np.inf, (9,), np.float32),
+            "environment_state": spaces.Box(-np.inf, np.inf, (ENV_STATE_DIM,), np.float32),
+        }
+        if self.render_pixels:
+            h, w = self.image_size
+            obs_spaces["pixels"] = spaces.Dict(
+                {c: spaces.Box(0, 255, (h, w, 3), np.uint8) for c in self.cameras}
+            )
+        self.observation_space = spaces.Dict(obs_spaces)
+        self._renderer = None
+        self._scene_option = None
+        self.box_yaw = 0.0
+
+    # -- state ---------------------------------------------------------------------------------
+    @property
+    def lid_angle(self) -> float:
+        return float(self.data.qpos[self._lid_qadr])
+
+    def set_lid_angle(self, angle: float) -> None:
+        """Set the lid's hinge angle (radians, 0 = closed) and recompute the kinematics."""
+        self.data.qpos[self._lid_qadr] = angle
+        self.data.qvel[:] = 0.0
+        mujoco.mj_forward(self.model, self.data)
+
+    def check_success(self) -> bool:
+        return self.lid_angle < SUCCESS_ANGLE
+
+    def flap_pos(self) -> np.ndarray:
+        return self.data.site_xpos[self._flap].copy()
+
+    def _obs(self) -> dict[str, Any]:
+        box = self.data.xpos[self._box]
+        obs: dict[str, Any] = {
+            "agent_pos": self.data.qpos[self._qadr].astype(np.float32),
+            "environment_state": np.array(
+                [self.lid_angle, *box, self.box_yaw, *self.flap_pos()], dtype=np.float32
+            ),
+        }
+        if self.render_pixels:
+            obs["pixels"] = {c: self.render_camera(c) for c in self.cameras}
+        return obs
+
+    # -- rendering -----------------------------------------------------------------------------
+    def render_camera(self, camera: str) -> np.ndarray:
+        """An upright HxWx3 uint8 image from ``camera`` at ``image_size``."""
+        if self._renderer is None:
+            h, w = self.image_size
+            # Franka visual meshes are group 0, its collision meshes group 3 (hidden by default)
+            self._renderer, self._scene_option = fast_renderer(self.model, h, w)
+        self._renderer.update_scene(self.data, camera=camera, scene_option=self._scene_option)
+        return self._renderer.render().copy()
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return self.render_camera(self.cameras[0])
+        return None
+
+    # -- gymnasium API -------------------------------------------------------------------------
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        rng = self.np_random
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        x, y = rng.uniform(*BOX_X_RANGE), rng.uniform(*BOX_Y_RANGE)
+        self.box_yaw = float(rng.uniform(*BOX_YAW_RANGE))
+        m.body_pos[self._box] = [x, y, self._box_pos0[2]]
+        m.body_quat[self._box] = [np.cos(self.box_yaw / 2), 0.0, 0.0, np.sin(self.box_yaw / 2)]
+        q = HOME + rng.normal(0.0, 0.02, size=7)
+        d.qpos[self._qadr[:7]] = q
+        d.qpos[self._qadr[7:]] = 0.04
+        d.qpos[self._lid_qadr] = rng.uniform(*LID_RANGE)
+        d.ctrl[:7] = q
+        d.ctrl[7:9] = 0.04
+        mujoco.mj_forward(m, d)
+        return self._obs(), {"is_success": self.check_success()}
+
+    def step(self, action):
+        action = np.clip(np.asarray(action, dtype=np.float64), self.action_space.low, self.action_space.high)
+        self.data.ctrl[:9] = action
+        mujoco.mj_step(self.model, self.data, nstep=N_SUBSTEPS)
+        success = self.check_success()
+        return self._obs(), float(success), success, False, {"is_success": success}
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

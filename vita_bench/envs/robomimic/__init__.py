@@ -1,0 +1,41 @@
+"""Robomimic tasks (robosuite, Panda, OSC_POSE at 20 Hz): Square and Can.
+
+Importing this package registers the tasks; robosuite itself is imported only when one of the
+environments is built (see :mod:`vita_bench.envs.robomimic._robosuite`).
+"""
+
+from vita_bench.envs.registry import register_task
+from vita_bench.envs.spec import TaskSpec
+
+_COMMON = dict(
+    family="robomimic",
+    action_dim=7,
+    state_dim=43,
+    env_state_dim=14,
+    fps=20.0,
+    camera="agentview",
+    image_size=(84, 84),
+    default_train_steps=2000,
+)
+
+CAN = register_task(
+    TaskSpec(
+        name="Can",
+        env_entry_point="vita_bench.envs.robomimic.env:CanEnv",
+        expert_entry_point="vita_bench.envs.robomimic.expert:CanExpert",
+        max_episode_steps=200,
+        paper_demos=192,
+        **_COMMON,
+    )
+)
+
+SQUARE = register_task(
+    TaskSpec(
+        name="Square",
+        env_entry_point="vita_bench.envs.robomimic.env:SquareEnv",
+        expert_entry_point="vita_bench.envs.robomimic.expert:SquareExpert",
+        max_episode_steps=400,
+        paper_demos=175,
+        **_COMMON,
+    )
+)

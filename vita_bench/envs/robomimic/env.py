@@ -1,0 +1,216 @@
+"""Robomimic tasks on robosuite: Square (NutAssemblySquare) and Can (PickPlaceCan).
+
+The Robomimic setting: a Panda arm driven by robosuite's operational-space controller
+(``OSC_POSE``, robosuite's ``BASIC`` composite config) at 20 Hz.
+
+Action (7-D, each in [-1, 1]): ``[dx, dy, dz, dax, day, daz, gripper]``. The first six are a
+delta end-effector pose in the controller's scale -- 1.0 is 0.05 m of translation or 0.5 rad of
+rotation (axis-angle) relative to the current pose, in the robot base frame (which has the world's
+orientation here) -- and the last is the gripper command (-1 open, +1 closed).
+
+Observation (``gymnasium.spaces.Dict``):
+
+- ``agent_pos`` (43, float32): robosuite's ``robot0_proprio-state`` without the joint
+  accelerations, concatenated in this order: ``robot0_joint_pos`` (7), ``robot0_joint_pos_cos`` (7),
+  ``robot0_joint_pos_sin`` (7), ``robot0_joint_vel`` (7), ``robot0_eef_pos`` (3),
+  ``robot0_eef_quat`` (4, xyzw), ``robot0_eef_quat_site`` (4, xyzw), ``robot0_gripper_qpos`` (2),
+  ``robot0_gripper_qvel`` (2). See :data:`AGENT_POS_KEYS`.
+- ``environment_state`` (14, float32): robosuite's ``object-state`` of the active object, in
+  robosuite's order (the ``object`` key of robomimic's datasets): ``<obj>_to_robot0_eef_pos`` (3),
+  ``<obj>_to_robot0_eef_quat`` (4, xyzw), ``<obj>_pos`` (3), ``<obj>_quat`` (4, xyzw), with
+  ``<obj>`` = ``Can`` or ``SquareNut``. See :meth:`RobosuiteEnv.env_state_keys`.
+- ``pixels`` (only when ``render_pixels``): ``{camera: HxWx3 uint8}``, upright.
+
+Images are rendered by vita-bench itself with :class:`mujoco.Renderer` from robosuite's model,
+not by robosuite's camera observables: shadows, reflections, the skybox and offscreen multisampling
+are off (the scene stays fully informative; this is 2-4x faster with software rendering), and the
+image is upright (robosuite's own images are upside down under its default OpenGL convention).
+
+``info["is_success"]`` comes from robosuite's own ``_check_success`` (object in its bin / nut on
+its peg, with the gripper moved away). The episode terminates on success; the step limit (Can
+200, Square 400: the values of the VITA reference configs) is applied by Gymnasium's
+``TimeLimit``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from vita_bench.envs.robomimic._render import fast_renderer
+from vita_bench.envs.robomimic._robosuite import import_robosuite
+
+AGENT_POS_KEYS: tuple[str, ...] = (
+    "robot0_joint_pos",
+    "robot0_joint_pos_cos",
+    "robot0_joint_pos_sin",
+    "robot0_joint_vel",
+    "robot0_eef_pos",
+    "robot0_eef_quat",
+    "robot0_eef_quat_site",
+    "robot0_gripper_qpos",
+    "robot0_gripper_qvel",
+)
+AGENT_POS_DIM = 43
+ENV_STATE_DIM = 14
+CONTROL_FREQ = 20
+
+
+class RobosuiteEnv(gym.Env):
+    """Gymnasium wrapper of one robosuite manipulation task (Panda, OSC_POSE, 20 Hz)."""
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": CONTROL_FREQ}
+
+    robosuite_env_name: str = ""
+    object_name: str = ""
+
+    def __init__(
+        self,
+        render_pixels: bool = True,
+        image_size: tuple[int, int] = (84, 84),
+        cameras: tuple[str, ...] | list[str] = ("agentview",),
+        render_mode: str | None = None,
+    ):
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        self.render_pixels = bool(render_pixels)
+        self.image_size = (int(image_size[0]), int(image_size[1]))
+        self.cameras = tuple(cameras)
+        self.render_mode = render_mode
+
+        suite = import_robosuite()
+        from robosuite.controllers import load_composite_controller_config
+
+        controller = load_composite_controller_config(controller="BASIC", robot="Panda")
+        self._env = suite.make(
+            self.robosuite_env_name,
+            robots="Panda",
+            controller_configs=controller,
+            has_renderer=False,
+            has_offscreen_renderer=False,
+            use_camera_obs=False,
+            use_object_obs=True,
+            reward_shaping=False,
+            control_freq=CONTROL_FREQ,
+            horizon=10**9,
+            ignore_done=True,
+            hard_reset=False,
+        )
+        self._model = self._env.sim.model._model
+        self._data = self._env.sim.data._data
+        for cam in self.cameras:
+            if self._env.sim.model.camera_name2id(cam) < 0:  # pragma: no cover
+                raise ValueError(f"unknown camera {cam!r}")
+        self._renderer = None
+        self._render_options = None
+
+        obs_spaces: dict[str, spaces.Space] = {
+            "agent_pos": spaces.Box(-np.inf, np.inf, (AGENT_POS_DIM,), np.float32),
+            "environment_state": spaces.Box(-np.inf, np.inf, (ENV_STATE_DIM,), np.float32),
+        }
+        if self.render_pixels:
+            h, w = self.image_size
+            obs_spaces["pixels"] = spaces.Dict(
+                {cam: spaces.Box(0, 255, (h, w, 3), np.uint8) for cam in self.cameras}
+            )
+        self.observation_space = spaces.Dict(obs_spaces)
+        self.action_space = spaces.Box(-1.0, 1.0, (7,), np.float32)
+        self._last_raw: dict[str, np.ndarray] = {}
+
+    # -- robosuite internals the experts and tests use -------------------------------------------
+    @property
+    def robosuite_env(self):
+        """The wrapped robosuite environment."""
+        return self._env
+
+    @property
+    def sim(self):
+        return self._env.sim
+
+    def env_state_keys(self) -> tuple[str, ...]:
+        """The robosuite observation keys that make up ``environment_state``, in order."""
+        o = self.object_name
+        return (f"{o}_to_robot0_eef_pos", f"{o}_to_robot0_eef_quat", f"{o}_pos", f"{o}_quat")
+
+    def check_success(self) -> bool:
+        """robosuite's own success check on the current simulator state."""
+        return bool(self._env._check_success())
+
+    def eef_pos(self) -> np.ndarray:
+        robot = self._env.robots[0]
+        return np.array(self._env.sim.data.site_xpos[robot.eef_site_id["right"]])
+
+    # -- rendering ---------------------------------------------------------------------------------
+    def _ensure_renderer(self):
+        if self._renderer is None:
+            h, w = self.image_size
+            # as robosuite's cameras do: visual geoms only (collision geoms are group 0)
+            self._renderer, self._render_options = fast_renderer(self._model, h, w, hide_groups=(0,))
+        return self._renderer
+
+    def render_camera(self, camera: str) -> np.ndarray:
+        """An upright HxWx3 uint8 image from ``camera`` at ``image_size``."""
+        renderer = self._ensure_renderer()
+        renderer.update_scene(self._data, camera=camera, scene_option=self._render_options)
+        return renderer.render().copy()
+
+    def render(self):
+        if self.render_mode == "rgb_array":
+            return self.render_camera(self.cameras[0])
+        return None
+
+    # -- gymnasium API -------------------------------------------------------------------------------
+    def _obs(self, raw: dict[str, np.ndarray]) -> dict[str, Any]:
+        self._last_raw = raw
+        obs: dict[str, Any] = {
+            "agent_pos": np.concatenate([np.asarray(raw[k]).ravel() for k in AGENT_POS_KEYS]).astype(
+                np.float32
+            ),
+            "environment_state": np.asarray(raw["object-state"], dtype=np.float32).ravel(),
+        }
+        if self.render_pixels:
+            obs["pixels"] = {cam: self.render_camera(cam) for cam in self.cameras}
+        return obs
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        # robosuite's placement samplers and robot init noise share ``self._env.rng`` (they keep a
+        # reference to that Generator), so its state is reset in place from the Gymnasium RNG.
+        sub = np.random.default_rng(int(self.np_random.integers(2**63)))
+        self._env.rng.bit_generator.state = sub.bit_generator.state
+        self._env.reset()
+        # robosuite's reset observation has the object-to-eef entries zeroed (their sensors read a
+        # cache the object-pose sensors fill in the same pass); a second pass fills them in
+        raw = self._env._get_observations(force_update=True)
+        return self._obs(raw), {"is_success": self.check_success()}
+
+    def step(self, action):
+        action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        raw, reward, _, _ = self._env.step(action)
+        success = self.check_success()
+        return self._obs(raw), float(reward), success, False, {"is_success": success}
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        if getattr(self, "_env", None) is not None:
+            self._env.close()
+            self._env = None
+
+
+class CanEnv(RobosuiteEnv):
+    """Pick the red can up and place it into its bin (robosuite ``PickPlaceCan``)."""
+
+    robosuite_env_name = "PickPlaceCan"
+    object_name = "Can"
+
+
+class SquareEnv(RobosuiteEnv):
+    """Put the square nut onto the square peg (robosuite ``NutAssemblySquare``)."""
+
+    robosuite_env_name = "NutAssemblySquare"
+    object_name = "SquareNut"
