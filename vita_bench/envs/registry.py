@@ -53,3 +53,4 @@ def make_expert(name: str, env: gym.Env, seed: int | None = None) -> Expert:
 # Task families register themselves on import.
 from vita_bench.envs import pusht  # noqa: E402,F401
 from vita_bench.envs import robomimic, closebox  # noqa: E402,F401
+from vita_bench.envs import av_aloha  # noqa: E402,F401

@@ -1,0 +1,102 @@
+"""AV-ALOHA: bimanual manipulation with an active-vision camera arm (MuJoCo, own primitive model).
+
+Two ViperX-300s-style arms and a 7-DoF camera arm carrying the stereo pair ``zed_cam_left`` /
+``zed_cam_right``; 21-D joint state and absolute joint-target actions (see
+:mod:`vita_bench.envs.av_aloha.env`).  Tasks: CubeTransfer, ThreadNeedle (200 paper demos each),
+SlotInsertion, HookPackage, PourTestTube (100 each); scripted experts in
+:mod:`vita_bench.envs.av_aloha.expert`, stage rules in :mod:`vita_bench.envs.av_aloha.rules`.
+
+Kinematics, joint ranges, gains, damping, armature, friction loss, masses, gripper mapping,
+camera poses, physics options, object sizes/masses/frictions, placement ranges and stage rules
+follow the original simulator.  Deliberate differences (speed, clean-room geometry):
+
+* geometry is capsules and boxes; each finger has one named pad geom (``{side}_left_finger``,
+  ``{side}_right_finger``, the last 2.6 cm, 1.2 cm tall, 5 mm below the mid-plane); the tiny
+  ``*_g0..g2`` fingertip spheres are left out.  The two fingers of a gripper do not collide with
+  each other; a lower finger limit at their touching point (q = 0.00785) replaces that contact,
+  so a gripper closed on nothing still reads ~0.17.
+* front frame: posts, top bar, camera mount and braces only (no floor rails); no shadows, no
+  multisampling, no light randomisation.
+* "pin" sensor geoms have no collision; their overlaps are computed geometrically (oriented-box
+  separating-axis test; the hook pin is taken as its bounding box).
+* contacts that only cost time are switched off: the upright parts of the needle wall and of the
+  test tubes do not touch the table (their base plates do), the slot is held in place by a 1e9
+  free-joint damping (the original's trick for the hook) instead of resting on the table, and the
+  hook does not collide with the wall it sticks in.
+* object layouts come from the environment's own seeded ``np_random``.
+"""
+
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering unless the user chose otherwise
+
+from vita_bench.envs.registry import register_task  # noqa: E402
+from vita_bench.envs.spec import TaskSpec  # noqa: E402
+
+_COMMON = dict(
+    family="av_aloha",
+    action_dim=21,
+    state_dim=21,
+    fps=25.0 / 3.0,
+    max_episode_steps=125,
+    camera="zed_cam_left",
+    image_size=(240, 320),
+    crop_shape=(224, 308),  # the VITA configs: resize to 240x320, random-crop 224x308
+    default_train_steps=2000,
+    extra_metrics=("stage",),
+)
+
+CUBE_TRANSFER = register_task(
+    TaskSpec(
+        name="CubeTransfer",
+        env_entry_point="vita_bench.envs.av_aloha.env:CubeTransferEnv",
+        expert_entry_point="vita_bench.envs.av_aloha.expert:CubeTransferExpert",
+        env_state_dim=7,
+        paper_demos=200,
+        **_COMMON,
+    )
+)
+
+THREAD_NEEDLE = register_task(
+    TaskSpec(
+        name="ThreadNeedle",
+        env_entry_point="vita_bench.envs.av_aloha.env:ThreadNeedleEnv",
+        expert_entry_point="vita_bench.envs.av_aloha.expert:ThreadNeedleExpert",
+        env_state_dim=14,
+        paper_demos=200,
+        **_COMMON,
+    )
+)
+
+SLOT_INSERTION = register_task(
+    TaskSpec(
+        name="SlotInsertion",
+        env_entry_point="vita_bench.envs.av_aloha.env:SlotInsertionEnv",
+        expert_entry_point="vita_bench.envs.av_aloha.expert:SlotInsertionExpert",
+        env_state_dim=14,
+        paper_demos=100,
+        **_COMMON,
+    )
+)
+
+HOOK_PACKAGE = register_task(
+    TaskSpec(
+        name="HookPackage",
+        env_entry_point="vita_bench.envs.av_aloha.env:HookPackageEnv",
+        expert_entry_point="vita_bench.envs.av_aloha.expert:HookPackageExpert",
+        env_state_dim=14,
+        paper_demos=100,
+        **_COMMON,
+    )
+)
+
+POUR_TEST_TUBE = register_task(
+    TaskSpec(
+        name="PourTestTube",
+        env_entry_point="vita_bench.envs.av_aloha.env:PourTestTubeEnv",
+        expert_entry_point="vita_bench.envs.av_aloha.expert:PourTestTubeExpert",
+        env_state_dim=21,
+        paper_demos=100,
+        **_COMMON,
+    )
+)
