@@ -17,7 +17,10 @@ def make_optimizer(policy: Policy) -> torch.optim.Optimizer:
     if cfg.optimizer not in OPTIMIZERS:
         raise UsageError(f"unknown optimizer {cfg.optimizer!r}; valid: {', '.join(OPTIMIZERS)}")
     groups = policy.parameter_groups(cfg.lr)
-    return OPTIMIZERS[cfg.optimizer](groups, lr=cfg.lr, betas=tuple(cfg.betas), eps=cfg.eps, weight_decay=cfg.weight_decay)
+    # foreach: one fused kernel per parameter group instead of a Python loop over tensors (PyTorch
+    # only picks it by itself on CUDA); a large share of a small policy's CPU step otherwise.
+    return OPTIMIZERS[cfg.optimizer](groups, lr=cfg.lr, betas=tuple(cfg.betas), eps=cfg.eps,
+                                     weight_decay=cfg.weight_decay, foreach=True)
 
 
 def warmup_cosine(optimizer: torch.optim.Optimizer, warmup_steps: int, total_steps: int):
