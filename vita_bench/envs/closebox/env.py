@@ -29,7 +29,7 @@ import numpy as np
 from gymnasium import spaces
 
 from vita_bench.envs.closebox.scene import ARM_JOINTS, FINGER_JOINTS, build_model
-from vita_bench.envs.robomimic._render import fast_renderer  # shared single-arm renderer
+from vita_bench.envs.mujoco_render import fast_renderer
 
 FPS = 20
 PHYSICS_DT = 0.002

@@ -40,7 +40,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from vita_bench.envs.robomimic._render import fast_renderer
+from vita_bench.envs.mujoco_render import fast_renderer
 from vita_bench.envs.robomimic._robosuite import import_robosuite
 
 AGENT_POS_KEYS: tuple[str, ...] = (

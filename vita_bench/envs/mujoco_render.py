@@ -1,4 +1,4 @@
-"""Fast offscreen MuJoCo rendering shared by the single-arm tasks (Robomimic, CloseBox).
+"""Fast offscreen MuJoCo rendering (used by the Robomimic and CloseBox tasks).
 
 With software OpenGL (Mesa llvmpipe under ``MUJOCO_GL=egl``) the cost is per frame: shadow
 passes, reflection passes and offscreen multisampling multiply it. The renderer here turns them
