@@ -4,10 +4,18 @@ Every variant is built with the paper's sizes for the task's dimensions and meas
 one device: parameters (total and conditioning-only), latency per chunk at batch size 1 (whole
 policy and head without the shared observation encoder), peak inference and training-step memory
 of the head (the shared encoder excluded, as the paper does) and training time per step.
+
+On the CPU the batch-1 latencies are measured with one intra-op thread (``latency_threads``):
+each operator of a batch-1 chunk is microseconds long, so with several OpenMP threads the
+figures measure thread wake-ups and barrier waits (and, on a shared machine, the time slices of
+other processes) rather than the policy; heads that run many small operators in sequence (the
+Euler steps of a flow) were hit hardest, by 10x and more on a busy 2-core machine. Training
+steps keep the default thread count.
 """
 
 from __future__ import annotations
 
+import contextlib
 import time
 from dataclasses import dataclass
 
@@ -82,6 +90,20 @@ def random_batch(spec: PolicySpec, batch_size: int, device: torch.device, with_a
     return {k: v.to(device) for k, v in batch.items()}
 
 
+@contextlib.contextmanager
+def latency_threads(device: torch.device):
+    """One intra-op thread on the CPU for the duration of the block (see the module docstring)."""
+    if device.type != "cpu":
+        yield None
+        return
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield 1
+    finally:
+        torch.set_num_threads(previous)
+
+
 def measure_variant(variant: Variant, spec: PolicySpec, device: torch.device, calls: int, train_steps: int,
                     batch_size: int) -> dict:
     policy_class = load_policy_class(variant.policy)
@@ -95,11 +117,11 @@ def measure_variant(variant: Variant, spec: PolicySpec, device: torch.device, ca
 
     policy.eval()
     obs = random_batch(spec, 1, device, with_actions=False)
-    with torch.no_grad():
+    with torch.no_grad(), latency_threads(device) as threads:
         features = policy.encode_observation(obs)
         whole = measure_latency(lambda: policy.predict_chunk(obs), device, 10, calls)
         head = measure_latency(lambda: policy.predict_from_features(features), device, 10, calls)
-        row.update(latency_ms=whole.median_ms, latency_p90_ms=whole.p90_ms,
+        row.update(latency_threads=threads, latency_ms=whole.median_ms, latency_p90_ms=whole.p90_ms,
                    head_latency_ms=head.median_ms, head_latency_p90_ms=head.p90_ms,
                    infer_mem_mib=peak_memory_bytes(lambda: policy.predict_from_features(features), device) / 2**20)
 

@@ -11,12 +11,18 @@ from vita_bench.policies.config import PolicyConfig
 @dataclass
 class VITAConfig(PolicyConfig):
     variant: str = "mlp"
-    """``"mlp"``: vector features and the MLP flow net (the paper's main VITA)."""
+    """``"mlp"``: vector features and the MLP flow net (the paper's main VITA); ``"grid"``: the
+    9x512 grid tokens plus a state token (10 x 512) as the flow source, a transformer flow net
+    with AdaLN time modulation (no cross-attention) and a latent action of the same token shape."""
     latent_dim: int = 512
     """Shared by the vision head, the action autoencoder and the flow net."""
     flow_layers: int = 4
     flow_mlp_ratio: float = 4.0
     time_sinusoid_dim: int = 256
+    flow_heads: int = 8
+    """Attention heads of the grid variant's transformer flow net (RoPE and QK-norm inside)."""
+    flow_dropout: float = 0.0
+    """Attention dropout of the grid variant's flow net."""
     encoder_layers: int = 4
     """Strided Conv1d layers of the action encoder; the horizon must divide by 2**encoder_layers."""
     decoder_blocks: int = 4

@@ -5,6 +5,13 @@ Conv1d encoder maps the normalized action chunk to z1 (the flow target) and an M
 latents back to chunks. The flow net sees only (z_t, t): the observation enters through z0 alone.
 Loss = FM (OT-paired) + FLC (MSE of the solved latent) + FLD (L1 of its decoding, backpropagated
 through all Euler steps) + AE (L1 reconstruction) [+ InfoNCE, KL].
+
+Variant ``"grid"``: the observer's grid mode gives 10 tokens (a state token and the 3x3 pooled
+ResNet map) of 512; a per-token Linear maps them to z0 (B, 10, L). The action encoder embeds each
+of the T actions (Linear, GELU) and mixes the T steps linearly into 10 latent tokens; the decoder
+mixes the 10 tokens back into T steps and applies a per-step MLP. The flow net is a transformer
+(RoPE and QK-norm self-attention over the 10 tokens) whose blocks are modulated by the flow time
+alone (AdaLN); there is no cross-attention and no condition input.
 """
 
 from __future__ import annotations
@@ -16,8 +23,9 @@ from torch import nn
 from vita_bench.errors import UsageError
 from vita_bench.policies.base import Policy, PolicySpec
 from vita_bench.policies.common.flow import euler_integrate, info_nce, linear_path, ot_pair_indices
-from vita_bench.policies.common.layers import Mlp, TimeEmbedding, modulate
+from vita_bench.policies.common.layers import Mlp, TimeEmbedding
 from vita_bench.policies.common.observers import make_observer
+from vita_bench.policies.common.transformer import AdaLNBlock, init_flow_weights
 from vita_bench.policies.vita.configuration import VITAConfig
 
 
@@ -72,9 +80,15 @@ class FlowLayer(nn.Module):
         self.mlp = Mlp(dim, int(dim * mlp_ratio), approximate="tanh")
         self.modulation = nn.Sequential(nn.SiLU(), nn.Linear(dim, 3 * dim))
 
-    def forward(self, x: torch.Tensor, modulation: torch.Tensor) -> torch.Tensor:
+    @staticmethod
+    def split_modulation(modulation: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(gate, 1 + scale, shift): the form :meth:`forward` uses (cached at inference)."""
         gate, scale, shift = modulation.chunk(3, dim=-1)
-        return x + gate * self.mlp(modulate(self.norm(x), shift, scale))
+        return gate, 1 + scale, shift
+
+    def forward(self, x: torch.Tensor, modulation) -> torch.Tensor:
+        gate, scale1, shift = modulation if isinstance(modulation, tuple) else self.split_modulation(modulation)
+        return torch.addcmul(x, gate, self.mlp(torch.addcmul(shift, self.norm(x), scale1)))
 
 
 class SimpleFlowNet(nn.Module):
@@ -108,22 +122,96 @@ class SimpleFlowNet(nn.Module):
         return self.output(x)
 
 
+class TokenMix(nn.Module):
+    """A Linear over the token axis: (B, N_in, C) -> (B, N_out, C)."""
+
+    def __init__(self, n_in: int, n_out: int):
+        super().__init__()
+        self.linear = nn.Linear(n_in, n_out)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.linear(x.transpose(1, 2)).transpose(1, 2)
+
+
+class GridActionEncoder(nn.Module):
+    """(B, T, D) -> (B, N, L): per-step Linear + GELU, then a linear mix of the T steps into N tokens."""
+
+    def __init__(self, action_dim: int, horizon: int, n_tokens: int, latent_dim: int, variational: bool):
+        super().__init__()
+        self.embed = nn.Linear(action_dim, latent_dim)
+        self.mix = TokenMix(horizon, n_tokens)
+        self.out = nn.Linear(latent_dim, 2 * latent_dim) if variational else nn.Identity()
+        init_flow_weights(self)
+
+    def forward(self, actions: torch.Tensor) -> torch.Tensor:
+        return self.out(self.mix(F.gelu(self.embed(actions))))
+
+
+class GridActionDecoder(nn.Module):
+    """(B, N, L) -> (B, T, D): a linear mix of the N tokens into T steps, then a per-step MLP."""
+
+    def __init__(self, action_dim: int, horizon: int, n_tokens: int, latent_dim: int):
+        super().__init__()
+        self.mix = TokenMix(n_tokens, horizon)
+        self.mlp = Mlp(latent_dim, latent_dim, action_dim)
+        init_flow_weights(self)
+
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        return self.mlp(self.mix(z))
+
+
+class GridFlowNet(nn.Module):
+    """Conditioning-free transformer velocity net on latent tokens: v(z_t, t), z_t (B, N, L).
+
+    Same interface as :class:`SimpleFlowNet` (``time``, ``layers[i].modulation``,
+    ``modulations(t)``), so VITA's cached-modulation solver serves both.
+    """
+
+    def __init__(self, dim: int, n_tokens: int, n_layers: int, n_heads: int, mlp_ratio: float,
+                 sinusoid_dim: int, dropout: float):
+        super().__init__()
+        self.input = nn.Linear(dim, dim)
+        self.time = TimeEmbedding(dim, sinusoid_dim, hidden_dim=4 * sinusoid_dim)
+        self.layers = nn.ModuleList(AdaLNBlock(dim, n_heads, mlp_ratio, dropout, qk_norm=True, rope_len=n_tokens)
+                                    for _ in range(n_layers))
+        self.output = nn.Sequential(nn.LayerNorm(dim), nn.Linear(dim, dim))
+        init_flow_weights(self, self.time.mlp)
+
+    def modulations(self, t: torch.Tensor) -> list[torch.Tensor]:
+        emb = self.time(t)
+        return [layer.modulation(emb) for layer in self.layers]
+
+    def forward(self, z: torch.Tensor, t: torch.Tensor, modulations: list[torch.Tensor] | None = None):
+        mods = modulations if modulations is not None else self.modulations(t)
+        x = self.input(z)
+        for layer, mod in zip(self.layers, mods):
+            x = layer(x, mod)
+        return self.output(x)
+
+
 class VITAPolicy(Policy):
     name = "vita"
     config_class = VITAConfig
 
     def __init__(self, config: VITAConfig, spec: PolicySpec):
         super().__init__(config, spec)
-        if config.variant != "mlp":
-            raise UsageError(f"unknown VITA variant {config.variant!r}; valid variants: mlp")
+        if config.variant not in ("mlp", "grid"):
+            raise UsageError(f"unknown VITA variant {config.variant!r}; valid variants: mlp, grid")
         L = config.latent_dim
-        self.observer = make_observer(spec, config)
+        self.observer = make_observer(spec, config, grid=config.variant == "grid")
         self.vision_head = nn.Linear(self.observer.out_dim, L)
-        self.action_encoder = ActionEncoder(
-            spec.action_dim, spec.horizon, L, config.encoder_layers, config.variational
-        )
-        self.action_decoder = ActionDecoder(spec.action_dim, spec.horizon, L, config.decoder_blocks)
-        self.flow = SimpleFlowNet(L, config.flow_layers, config.flow_mlp_ratio, config.time_sinusoid_dim)
+        if config.variant == "grid":
+            n = self.observer.out_shape[0]
+            self.action_encoder = GridActionEncoder(spec.action_dim, spec.horizon, n, L, config.variational)
+            self.action_decoder = GridActionDecoder(spec.action_dim, spec.horizon, n, L)
+            self.flow = GridFlowNet(L, n, config.flow_layers, config.flow_heads, config.flow_mlp_ratio,
+                                    config.time_sinusoid_dim, config.flow_dropout)
+        else:
+            self.action_encoder = ActionEncoder(
+                spec.action_dim, spec.horizon, L, config.encoder_layers, config.variational
+            )
+            self.action_decoder = ActionDecoder(spec.action_dim, spec.horizon, L, config.decoder_blocks)
+            self.flow = SimpleFlowNet(L, config.flow_layers, config.flow_mlp_ratio, config.time_sinusoid_dim)
         self._inference_modulations: tuple | None = None
 
     # -- parts -----------------------------------------------------------------------------
@@ -147,7 +235,7 @@ class VITAPolicy(Policy):
         mods = self._cached_modulations(z0)
         z, dt = z0, 1.0 / self.config.euler_steps
         for k in range(self.config.euler_steps):
-            z = z + dt * self.flow(z, None, mods[k])
+            z = z.add(self.flow(z, None, mods[k]), alpha=dt)
         return z
 
     def _cached_modulations(self, z0: torch.Tensor) -> list[list[torch.Tensor]]:
@@ -161,8 +249,10 @@ class VITAPolicy(Policy):
         if self._inference_modulations is None or self._inference_modulations[0] != key:
             steps = self.config.euler_steps
             t = torch.arange(steps, device=z0.device, dtype=z0.dtype) / steps
-            per_layer = self.flow.modulations(t)  # each (steps, 3L)
-            self._inference_modulations = (key, [[m[k : k + 1] for m in per_layer] for k in range(steps)])
+            per_layer = self.flow.modulations(t)  # each (steps, k L)
+            mods = [[layer.split_modulation(m[k : k + 1]) for layer, m in zip(self.flow.layers, per_layer)]
+                    for k in range(steps)]
+            self._inference_modulations = (key, mods)
         return self._inference_modulations[1]
 
     # -- interface -------------------------------------------------------------------------

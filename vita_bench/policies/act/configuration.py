@@ -1,0 +1,49 @@
+"""ACT's configuration; defaults are the paper's ACT table (LeRobot's ACT otherwise)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from vita_bench.policies.config import PolicyConfig
+
+
+@dataclass
+class ACTConfig(PolicyConfig):
+    # optimization (paper: Adam, lr 1e-5, betas (0.9, 0.999), wd 1e-4, backbone x0.1, cosine, 2000 warm-up)
+    optimizer: str = "adam"
+    lr: float = 1e-5
+    backbone_lr_scale: float = 0.1
+    betas: tuple[float, float] = (0.9, 0.999)
+    weight_decay: float = 1e-4
+    warmup_steps: int = 2000
+    grad_clip_norm: float = 10.0
+    ema: bool = False
+    """LeRobot's ACT keeps no EMA weights."""
+    # transformer
+    dim_model: int = 512
+    n_heads: int = 8
+    dim_feedforward: int = 3200
+    activation: str = "relu"
+    pre_norm: bool = False
+    n_encoder_layers: int = 4
+    n_decoder_layers: int = 1
+    dropout: float = 0.1
+    # CVAE
+    use_vae: bool = True
+    latent_dim: int = 32
+    n_vae_encoder_layers: int = 4
+    kl_weight: float = 10.0
+
+    presets: ClassVar[dict[str, dict[str, Any]]] = {
+        "cpu": {
+            "dim_model": 128,
+            "n_heads": 4,
+            "dim_feedforward": 512,
+            "n_encoder_layers": 2,
+            "n_vae_encoder_layers": 2,
+            "state_hidden_dim": 256,
+            "warmup_steps": 200,
+            "lr": 1e-4,
+        },
+    }

@@ -1,0 +1,41 @@
+"""Inference caches for tensors that depend only on weights and a fixed solver grid, and the
+backbone / head split of the optimizer's parameter groups."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import torch
+from torch import nn
+
+
+class WeightCache:
+    """Caches ``compute()`` for given modules; recomputed when any of their parameters changes.
+
+    The key holds each parameter's identity and in-place version counter (optimizer and EMA
+    updates bump it, ``load_state_dict`` too), plus the device and dtype asked for.
+    """
+
+    def __init__(self):
+        self._key = None
+        self._value = None
+
+    def get(self, modules: list[nn.Module], device: torch.device, dtype: torch.dtype, compute: Callable):
+        params = [p for m in modules for p in m.parameters()]
+        key = (device, dtype, tuple(id(p) for p in params), tuple(p._version for p in params))
+        if self._key != key:
+            with torch.no_grad():
+                self._value = compute()
+            self._key = key
+        return self._value
+
+
+def backbone_param_groups(policy: nn.Module, backbone: nn.Module | None, lr: float, scale: float) -> list[dict]:
+    """Two groups: the image backbone at ``lr * scale`` and everything else at ``lr``."""
+    backbone_ids = {id(p) for p in backbone.parameters()} if backbone is not None else set()
+    head = [p for p in policy.parameters() if p.requires_grad and id(p) not in backbone_ids]
+    groups = [{"params": head, "lr": lr}]
+    back = [p for p in (backbone.parameters() if backbone is not None else ()) if p.requires_grad]
+    if back:
+        groups.append({"params": back, "lr": lr * scale})
+    return groups

@@ -1,0 +1,49 @@
+"""FM's configuration; defaults are the paper's (Table "Flow Matching (FM) Policy hyperparameters")."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+from vita_bench.policies.config import PolicyConfig
+
+VARIANTS = ("transformer", "mlp", "unet", "cross")
+
+
+@dataclass
+class FMConfig(PolicyConfig):
+    variant: str = "transformer"
+    """``"transformer"``: transformer + AdaLN on vector features (the paper's FM);
+    ``"mlp"``: per-timestep MLP blocks + AdaLN (no attention); ``"unet"``: 1-D U-Net + FiLM;
+    ``"cross"``: transformer + cross-attention over the 9x512 grid tokens (plus a state token)."""
+    hidden_dim: int = 512
+    num_layers: int = 4
+    num_heads: int = 8
+    mlp_ratio: float = 4.0
+    dropout: float = 0.1
+    qk_norm: bool = True
+    rope: bool = True
+    time_sinusoid_dim: int = 256
+    """Sinusoid width of the flow-time embedding (t in [0, 1], unscaled); its MLP is 4x wide."""
+    euler_steps: int = 6
+    sigma_min: float = 0.0
+    """The "Target" conditional flow matcher (Lipman et al.): x_t = t x1 + (1 - (1 - s) t) eps."""
+    # U-Net variant
+    unet_down_dims: tuple[int, ...] = (256, 512, 1024)
+    unet_step_embed_dim: int = 256
+    unet_kernel_size: int = 5
+    unet_groups: int = 8
+
+    presets: ClassVar[dict[str, dict[str, Any]]] = {
+        "cpu": {
+            "hidden_dim": 128,
+            "num_layers": 2,
+            "num_heads": 4,
+            "time_sinusoid_dim": 64,
+            "unet_down_dims": (64, 128, 256),
+            "unet_step_embed_dim": 64,
+            "state_hidden_dim": 256,
+            "warmup_steps": 200,
+            "lr": 3e-4,
+        },
+    }
