@@ -5,17 +5,12 @@ one device: parameters (total and conditioning-only), latency per chunk at batch
 policy and head without the shared observation encoder), peak inference and training-step memory
 of the head (the shared encoder excluded, as the paper does) and training time per step.
 
-On the CPU the batch-1 latencies are measured with one intra-op thread (``latency_threads``):
-each operator of a batch-1 chunk is microseconds long, so with several OpenMP threads the
-figures measure thread wake-ups and barrier waits (and, on a shared machine, the time slices of
-other processes) rather than the policy; heads that run many small operators in sequence (the
-Euler steps of a flow) were hit hardest, by 10x and more on a busy 2-core machine. Training
-steps keep the default thread count.
+On the CPU the batch-1 latencies are measured with one intra-op thread (see
+:mod:`vita_bench.evaluation.efficiency`); training steps keep the default thread count.
 """
 
 from __future__ import annotations
 
-import contextlib
 import time
 from dataclasses import dataclass
 
@@ -23,7 +18,7 @@ import pandas as pd
 import torch
 
 from vita_bench.errors import UsageError
-from vita_bench.evaluation.efficiency import count_parameters, measure_latency, peak_memory_bytes
+from vita_bench.evaluation.efficiency import count_parameters, latency_threads, measure_latency, peak_memory_bytes
 from vita_bench.policies.base import PolicySpec
 from vita_bench.policies.config import build_config
 from vita_bench.policies.registry import load_policy_class
@@ -88,20 +83,6 @@ def random_batch(spec: PolicySpec, batch_size: int, device: torch.device, with_a
         batch["action"] = torch.randn(batch_size, spec.horizon, spec.action_dim, generator=g)
         batch["action_is_pad"] = torch.zeros(batch_size, spec.horizon, dtype=torch.bool)
     return {k: v.to(device) for k, v in batch.items()}
-
-
-@contextlib.contextmanager
-def latency_threads(device: torch.device):
-    """One intra-op thread on the CPU for the duration of the block (see the module docstring)."""
-    if device.type != "cpu":
-        yield None
-        return
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield 1
-    finally:
-        torch.set_num_threads(previous)
 
 
 def measure_variant(variant: Variant, spec: PolicySpec, device: torch.device, calls: int, train_steps: int,

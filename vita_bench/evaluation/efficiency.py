@@ -5,10 +5,17 @@ inputs that already exist do not count). On CUDA that is ``torch.cuda.max_memory
 the allocation before the call. On the CPU, PyTorch keeps no allocator statistics, so a
 ``TorchDispatchMode`` records the storage of every tensor an operator returns and releases it when
 the storage is freed (a finalizer on the storage object): the same quantity, counted from tensors.
+
+Batch-1 latencies on the CPU are measured with one intra-op thread (:func:`latency_threads`):
+each operator of a batch-1 chunk takes microseconds, so with several OpenMP threads the figure
+measures thread wake-ups and barrier waits (and, on a shared machine, other processes' time
+slices) rather than the policy. Heads that run many small operators in a row, such as the Euler
+steps of a flow, were hit hardest: by 10x and more on a busy 2-core machine.
 """
 
 from __future__ import annotations
 
+import contextlib
 import statistics
 import time
 import weakref
@@ -47,6 +54,20 @@ def measure_latency(fn: Callable[[], object], device: torch.device, warmup: int 
         times.append(1e3 * (time.perf_counter() - t0))
     times.sort()
     return Latency(statistics.median(times), times[min(len(times) - 1, int(round(0.9 * (len(times) - 1))))], calls)
+
+
+@contextlib.contextmanager
+def latency_threads(device: torch.device):
+    """One intra-op thread on the CPU for the duration of the block (see the module docstring)."""
+    if device.type != "cpu":
+        yield None
+        return
+    previous = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield 1
+    finally:
+        torch.set_num_threads(previous)
 
 
 class _TensorBytes(TorchDispatchMode):

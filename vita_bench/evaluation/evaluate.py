@@ -17,6 +17,7 @@ from vita_bench.envs import get_task
 from vita_bench.evaluation.efficiency import (
     MEMORY_METHOD,
     count_parameters,
+    latency_threads,
     measure_latency,
     peak_memory_bytes,
 )
@@ -38,6 +39,7 @@ class Efficiency:
     params_total: int
     params_head: int
     memory_method: str
+    latency_threads: int | None
 
 
 def sample_observation(runner: PolicyRunner, batch_size: int = 1, seed: int = 0) -> dict[str, torch.Tensor]:
@@ -55,9 +57,10 @@ def measure_efficiency(runner: PolicyRunner, calls: int = 100, warmup: int = 10)
     """Latency per chunk at batch size 1 and peak inference memory, whole policy and head."""
     policy, device = runner.policy.eval(), runner.device
     obs = sample_observation(runner)
-    features = policy.encode_observation(obs)
-    whole = measure_latency(lambda: policy.predict_chunk(obs), device, warmup, calls)
-    head = measure_latency(lambda: policy.predict_from_features(features), device, warmup, calls)
+    with latency_threads(device) as threads:
+        features = policy.encode_observation(obs)
+        whole = measure_latency(lambda: policy.predict_chunk(obs), device, warmup, calls)
+        head = measure_latency(lambda: policy.predict_from_features(features), device, warmup, calls)
     total_params = count_parameters(policy)
     encoder_params = count_parameters(policy.encoder_modules())
     return Efficiency(
@@ -70,6 +73,7 @@ def measure_efficiency(runner: PolicyRunner, calls: int = 100, warmup: int = 10)
         params_total=total_params,
         params_head=total_params - encoder_params,
         memory_method=MEMORY_METHOD[device.type],
+        latency_threads=threads,
     )
 
 
@@ -132,6 +136,7 @@ def evaluate_checkpoint(
         "latency_ms_p90": eff.latency_ms_p90,
         "head_latency_ms_median": eff.head_latency_ms_median,
         "head_latency_ms_p90": eff.head_latency_ms_p90,
+        "latency_threads": eff.latency_threads,
         "peak_infer_mem_bytes": eff.peak_infer_mem_bytes,
         "peak_infer_mem_bytes_total": eff.peak_infer_mem_bytes_total,
         "memory_method": eff.memory_method,

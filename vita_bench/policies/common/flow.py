@@ -41,10 +41,12 @@ def euler_integrate(
     """z <- z + dt v(z, t_k), t_k = k / steps for k = 0..steps-1 (never evaluated at t = 1).
 
     Differentiable: run it with autograd on and gradients reach ``z0`` and the velocity net.
+    Every sample shares t_k, so ``velocity`` gets a (1,) time tensor that it must broadcast: time
+    embeddings are computed once per step, not once per sample.
     """
     z, dt = z0, 1.0 / steps
     for k in range(steps):
-        t = torch.full((z.shape[0],), k * dt, device=z.device, dtype=z.dtype)
+        t = torch.full((1,), k * dt, device=z.device, dtype=z.dtype)
         z = z + dt * velocity(z, t)
     return z
 
