@@ -101,3 +101,10 @@ def test_corrupt_results_store_is_never_overwritten(workdir, pusht_store_path, c
     assert main(["eval", *common(pusht_store_path), "--episodes", "1", "--vectorization", "sync"]) == 2
     assert "results.csv is unreadable" in capsys.readouterr().err
     assert results.read_bytes() == garbage
+
+
+def test_checkpoint_of_another_policy_or_task_is_refused(workdir, pusht_store_path, capsys):
+    assert main(["train", *common(pusht_store_path), "--eval-every", "0"]) == 0
+    ckpt = next((workdir / "runs" / "PushT").iterdir()) / "last.pt"
+    assert main(["eval", "--policy", "vita", "--task", "Can", "--checkpoint", str(ckpt)]) == 2
+    assert "holds policy 'vita' for task 'PushT', not 'vita' for 'Can'" in capsys.readouterr().err

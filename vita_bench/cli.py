@@ -134,22 +134,18 @@ def _train_config(args, task_spec):
     )
 
 
-def _train(args, say, eval_every: int | None = None):
+def _train(args, say):
     from vita_bench.envs import get_task
-    from vita_bench.policies.config import parse_overrides
+    from vita_bench.policies.config import build_config, parse_overrides
+    from vita_bench.policies.registry import load_policy_class
     from vita_bench.policies.runner import resolve_device
     from vita_bench.training.trainer import train
 
     spec = get_task(args.task)
     overrides = parse_overrides(args.set)
     device = resolve_device(args.device)
-    from vita_bench.policies.config import build_config
-    from vita_bench.policies.registry import load_policy_class
-
     build_config(load_policy_class(args.policy).config_class, args.preset, overrides)  # fail before demos
     cfg = _train_config(args, spec)
-    if eval_every is not None:
-        cfg.eval_every = eval_every
     store = load_or_make_demos(args, args.task, args.obs == "image", say)
     run_dir = Path(args.run_dir) if args.run_dir else Path(args.runs) / args.task / run_name(
         args.policy, args.obs, args.preset, overrides, args.seed)
@@ -173,6 +169,7 @@ def cmd_eval(args) -> int:
     from vita_bench.policies.config import parse_overrides
     from vita_bench.policies.registry import load_policy_class
     from vita_bench.policies.runner import resolve_device
+    from vita_bench.training.checkpoint import load_checkpoint
 
     load_policy_class(args.policy)
     get_task(args.task)
@@ -181,6 +178,10 @@ def cmd_eval(args) -> int:
         read_results(args.results)  # refuse to start if the store can't take the row
     if args.checkpoint:
         checkpoint = Path(args.checkpoint)
+        ckpt = load_checkpoint(checkpoint)
+        if (ckpt["task"], ckpt["policy"]) != (args.task, args.policy):
+            raise UsageError(f"{checkpoint} holds policy {ckpt['policy']!r} for task {ckpt['task']!r}, "
+                             f"not {args.policy!r} for {args.task!r}")
     else:
         overrides = parse_overrides(args.set)
         exact = args.preset or overrides
@@ -189,13 +190,11 @@ def cmd_eval(args) -> int:
         if checkpoint is None:
             print(f"no {args.policy} checkpoint for {args.task} ({args.obs} obs) under {args.runs}/: "
                   f"training one with the task's default budget")
-            checkpoint = _train(args, print, eval_every=args.eval_every if args.eval_every_given else 0).last
+            checkpoint = _train(args, print).last
         else:
             print(f"evaluating {checkpoint}")
     row = evaluate_checkpoint(checkpoint, episodes=args.episodes, eval_seed=args.eval_seed, num_envs=args.envs,
                               device=device, vectorization=args.vectorization, progress=not args.quiet)
-    if row["task"] != args.task and args.checkpoint:
-        print(f"note: checkpoint is for task {row['task']}, not {args.task}")
     path = append_result(args.results, row)
     print(f"{row['task']} / {row['policy']} ({row['obs_mode']} obs, {row['train_steps']} steps): "
           f"success {row['success_rate']:.0%} over {row['episodes']} episodes "
@@ -274,8 +273,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--checkpoint", default=None, help="checkpoint file (default: newest for policy and task)")
     p.add_argument("--episodes", type=positive_int, default=50, help="evaluation episodes (default 50)")
     p.add_argument("--eval-seed", type=nonnegative_int, default=100_000, help="seed of episode 0 (default 100000)")
-    p.add_argument("--eval-every", type=nonnegative_int, default=None,
-                   help="periodic evaluation if eval has to train (default off)")
+    p.add_argument("--eval-every", type=nonnegative_int, default=0,
+                   help="periodic evaluation if eval has to train (default 0: off)")
     p.add_argument("--results", default=DEFAULT_RESULTS)
     p.set_defaults(func=cmd_eval)
 
@@ -296,9 +295,6 @@ def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     parser = build_parser()
     args = parser.parse_args(argv)
-    if args.command == "eval":
-        args.eval_every_given = args.eval_every is not None
-        args.eval_every = args.eval_every or 0
     try:
         return args.func(args)
     except PluginError as exc:
