@@ -18,7 +18,13 @@ import pandas as pd
 import torch
 
 from vita_bench.errors import UsageError
-from vita_bench.evaluation.efficiency import count_parameters, latency_threads, measure_latency, peak_memory_bytes
+from vita_bench.evaluation.efficiency import (
+    count_parameters,
+    latency_threads,
+    measure_latency,
+    peak_memory_bytes,
+    resident_bytes,
+)
 from vita_bench.policies.base import PolicySpec
 from vita_bench.policies.config import build_config
 from vita_bench.policies.registry import load_policy_class
@@ -104,7 +110,9 @@ def measure_variant(variant: Variant, spec: PolicySpec, device: torch.device, ca
         head = measure_latency(lambda: policy.predict_from_features(features), device, 10, calls)
         row.update(latency_threads=threads, latency_ms=whole.median_ms, latency_p90_ms=whole.p90_ms,
                    head_latency_ms=head.median_ms, head_latency_p90_ms=head.p90_ms,
-                   infer_mem_mib=peak_memory_bytes(lambda: policy.predict_from_features(features), device) / 2**20)
+                   infer_act_mib=peak_memory_bytes(lambda: policy.predict_from_features(features), device) / 2**20)
+    head_weights = resident_bytes(policy) - resident_bytes(policy.encoder_modules())
+    row["infer_mem_mib"] = head_weights / 2**20 + row["infer_act_mib"]
 
     # Training step of the head: the shared encoder's output is computed first and held fixed.
     policy.train()
@@ -121,7 +129,11 @@ def measure_variant(variant: Variant, spec: PolicySpec, device: torch.device, ca
         optimizer.step()
 
     step()  # optimizer state allocated outside the measurement
-    row["train_mem_mib"] = peak_memory_bytes(step, device) / 2**20
+    # Resident: the head's weights and the optimizer state (only parameters with gradients have
+    # any); on top, what the step allocates (activations, gradients).
+    optimizer_state = sum(t.numel() * t.element_size() for state in optimizer.state.values()
+                          for t in state.values() if isinstance(t, torch.Tensor))
+    row["train_mem_mib"] = (head_weights + optimizer_state + peak_memory_bytes(step, device)) / 2**20
     if device.type == "cuda":
         torch.cuda.synchronize(device)
     t0 = time.perf_counter()
@@ -190,7 +202,7 @@ def cmd_bench(args) -> int:
 
     table = run_bench(args)
     cols = ["variant", "params_m", "cond_params_m", "latency_ms", "head_latency_ms", "head_latency_p90_ms",
-            "infer_mem_mib", "train_mem_mib", "train_step_ms", "head_latency_x_vita", "infer_mem_x_vita"]
+            "infer_mem_mib", "infer_act_mib", "train_mem_mib", "train_step_ms", "head_latency_x_vita", "infer_mem_x_vita"]
     print(table[[c for c in cols if c in table]].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     if args.out:
         write_csv_atomic(table, args.out)

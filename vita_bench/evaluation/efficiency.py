@@ -1,10 +1,12 @@
 """Inference latency and peak memory, measured the same way for every policy.
 
-Peak memory is the peak of bytes held by tensors allocated *during* the measured call (weights and
-inputs that already exist do not count). On CUDA that is ``torch.cuda.max_memory_allocated`` minus
-the allocation before the call. On the CPU, PyTorch keeps no allocator statistics, so a
-``TorchDispatchMode`` records the storage of every tensor an operator returns and releases it when
-the storage is freed (a finalizer on the storage object): the same quantity, counted from tensors.
+Peak memory of a part of a policy = the bytes of its weights and buffers + the peak of bytes held
+by tensors allocated *during* the call (:func:`peak_memory_bytes`; inputs that already exist do not
+count). That is the paper's absolute peak with the shared encoder left out. On CUDA the activation
+term is ``torch.cuda.max_memory_allocated`` minus the allocation before the call. On the CPU,
+PyTorch keeps no allocator statistics, so a ``TorchDispatchMode`` records the storage of every
+tensor an operator returns and releases it when the storage is freed (a finalizer on the storage
+object): the same quantity, counted from tensors.
 
 Batch-1 latencies on the CPU are measured with one intra-op thread (:func:`latency_threads`):
 each operator of a batch-1 chunk takes microseconds, so with several OpenMP threads the figure
@@ -120,9 +122,22 @@ def peak_memory_bytes(fn: Callable[[], object], device: torch.device) -> int:
 
 
 MEMORY_METHOD = {
-    "cuda": "torch.cuda.max_memory_allocated minus allocation before the call",
-    "cpu": "tensor storage bytes tracked by a TorchDispatchMode (peak of live bytes during the call)",
+    "cuda": "weights + (torch.cuda.max_memory_allocated minus the allocation before the call)",
+    "cpu": "weights + peak of tensor storage bytes allocated during the call (TorchDispatchMode)",
 }
+
+
+def resident_bytes(modules: list[nn.Module] | nn.Module) -> int:
+    """Bytes of the parameters and buffers of ``modules`` (shared tensors counted once)."""
+    if isinstance(modules, nn.Module):
+        modules = [modules]
+    seen, total = set(), 0
+    for m in modules:
+        for t in (*m.parameters(), *m.buffers()):
+            if id(t) not in seen:
+                seen.add(id(t))
+                total += t.numel() * t.element_size()
+    return total
 
 
 def count_parameters(modules: list[nn.Module] | nn.Module) -> int:

@@ -20,6 +20,7 @@ from vita_bench.evaluation.efficiency import (
     latency_threads,
     measure_latency,
     peak_memory_bytes,
+    resident_bytes,
 )
 from vita_bench.evaluation.rollout import run_episodes
 from vita_bench.evaluation.stats import wilson_interval
@@ -34,7 +35,9 @@ class Efficiency:
     head_latency_ms_median: float
     head_latency_ms_p90: float
     peak_infer_mem_bytes: int
-    """Head only (shared observation encoder excluded), as the paper reports."""
+    """Head only (shared observation encoder excluded), as the paper reports: weights + activations."""
+    infer_activation_bytes: int
+    """The activation part of ``peak_infer_mem_bytes``."""
     peak_infer_mem_bytes_total: int
     params_total: int
     params_head: int
@@ -63,13 +66,16 @@ def measure_efficiency(runner: PolicyRunner, calls: int = 100, warmup: int = 10)
         head = measure_latency(lambda: policy.predict_from_features(features), device, warmup, calls)
     total_params = count_parameters(policy)
     encoder_params = count_parameters(policy.encoder_modules())
+    head_weights = resident_bytes(policy) - resident_bytes(policy.encoder_modules())
+    head_activations = peak_memory_bytes(lambda: policy.predict_from_features(features), device)
     return Efficiency(
         latency_ms_median=whole.median_ms,
         latency_ms_p90=whole.p90_ms,
         head_latency_ms_median=head.median_ms,
         head_latency_ms_p90=head.p90_ms,
-        peak_infer_mem_bytes=peak_memory_bytes(lambda: policy.predict_from_features(features), device),
-        peak_infer_mem_bytes_total=peak_memory_bytes(lambda: policy.predict_chunk(obs), device),
+        peak_infer_mem_bytes=head_weights + head_activations,
+        infer_activation_bytes=head_activations,
+        peak_infer_mem_bytes_total=resident_bytes(policy) + peak_memory_bytes(lambda: policy.predict_chunk(obs), device),
         params_total=total_params,
         params_head=total_params - encoder_params,
         memory_method=MEMORY_METHOD[device.type],
@@ -138,6 +144,7 @@ def evaluate_checkpoint(
         "head_latency_ms_p90": eff.head_latency_ms_p90,
         "latency_threads": eff.latency_threads,
         "peak_infer_mem_bytes": eff.peak_infer_mem_bytes,
+        "infer_activation_bytes": eff.infer_activation_bytes,
         "peak_infer_mem_bytes_total": eff.peak_infer_mem_bytes_total,
         "memory_method": eff.memory_method,
         "params_total": eff.params_total,
