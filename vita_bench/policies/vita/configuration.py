@@ -43,13 +43,13 @@ class VITAConfig(PolicyConfig):
     kl_weight: float = 1e-6
 
     presets: ClassVar[dict[str, dict[str, Any]]] = {
-        # Small enough for a few thousand steps on a 2-core CPU; see README "CPU preset".
+        # The quick main job: 8000 steps of batch 128 in about 10 minutes on a 2-core CPU.
         "cpu": {
-            "latent_dim": 256,
-            "flow_layers": 3,
-            "decoder_blocks": 2,
-            "state_hidden_dim": 256,
+            "latent_dim": 128,
+            "flow_layers": 2,
+            "decoder_blocks": 1,
+            "state_hidden_dim": 128,
             "warmup_steps": 200,
-            "lr": 3e-4,
+            "lr": 1e-3,
         },
     }
