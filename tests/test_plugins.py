@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 import textwrap
@@ -31,8 +32,10 @@ def cli(*args, env_path: Path, cwd: Path) -> subprocess.CompletedProcess:
 def site(tmp_path_factory):
     """The example plugin pip-installed into its own directory, as a user would install it."""
     target = tmp_path_factory.mktemp("site")
+    source = tmp_path_factory.mktemp("src") / EXAMPLE.name
+    shutil.copytree(EXAMPLE, source, ignore=shutil.ignore_patterns("build", "*.egg-info"))  # builds stay out of the repo
     subprocess.run([sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-build-isolation",
-                    "--target", str(target), str(EXAMPLE)], check=True, capture_output=True, timeout=300)
+                    "--target", str(target), str(source)], check=True, capture_output=True, timeout=300)
     # A second, broken plugin: its module raises on import.
     (target / "broken_plugin.py").write_text("raise RuntimeError('this plugin is broken on purpose')\n")
     dist = target / "broken_plugin-0.1.dist-info"

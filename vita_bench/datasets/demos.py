@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from tqdm import tqdm
+from vita_bench.progress import progress_bar
 
 from vita_bench.datasets.normalization import compute_stats
 from vita_bench.datasets.store import EpisodeStore
@@ -82,7 +82,7 @@ def generate_demos(
     expert = make_expert(task, env, seed=seed)
     max_attempts = max_attempts or 2 * n_episodes + 10
     episodes, attempts, t0 = [], 0, time.perf_counter()
-    bar = tqdm(total=n_episodes, desc=f"demos {task}", unit="ep", disable=not progress)
+    bar = progress_bar(total=n_episodes, desc=f"demos {task}", unit="ep", disable=not progress)
     try:
         while len(episodes) < n_episodes and attempts < max_attempts:
             episode, success = record_episode(env, expert, seed + attempts, camera, spec.store_info_keys)

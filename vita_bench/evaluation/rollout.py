@@ -14,7 +14,7 @@ from functools import partial
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv
-from tqdm import tqdm
+from vita_bench.progress import progress_bar
 
 from vita_bench.datasets.observation import policy_observation
 from vita_bench.envs import get_task, make_env
@@ -91,7 +91,7 @@ def run_episodes(
         obs, _ = envs.reset(seed=reset_seeds, options={"reset_mask": mask})
         return obs
 
-    bar = tqdm(total=n_episodes, desc=f"eval {task}", unit="ep", disable=not progress)
+    bar = progress_bar(total=n_episodes, desc=f"eval {task}", unit="ep", disable=not progress)
     try:
         obs = assign(np.ones(num_envs, dtype=bool))
         while any(ep is not None for ep in slot_episode):

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from tqdm import tqdm
+from vita_bench.progress import progress_bar
 
 from vita_bench import __version__
 from vita_bench.datasets.sampler import WindowSampler
@@ -152,7 +152,7 @@ def train(
     runner.train()
     t0 = time.perf_counter()
     window_t, window_loss = time.perf_counter(), []
-    bar = tqdm(range(start, cfg.steps), initial=start, total=cfg.steps, desc=f"train {policy_name} {task}",
+    bar = progress_bar(range(start, cfg.steps), initial=start, total=cfg.steps, desc=f"train {policy_name} {task}",
                unit="step", disable=not progress)
     try:
         for step in bar:

@@ -17,7 +17,7 @@ PUSHT = register_task(
         camera="top",
         image_size=(96, 96),
         paper_demos=200,
-        default_train_steps=8000,
+        default_train_steps=10000,
         extra_metrics=("coverage",),
         store_info_keys=("state",),
     )

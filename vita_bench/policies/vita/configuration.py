@@ -43,7 +43,7 @@ class VITAConfig(PolicyConfig):
     kl_weight: float = 1e-6
 
     presets: ClassVar[dict[str, dict[str, Any]]] = {
-        # The quick main job: 8000 steps of batch 128 in about 10 minutes on a 2-core CPU.
+        # The quick main job: 10000 PushT steps of batch 128, 9-12 minutes on a 2-core CPU.
         "cpu": {
             "latent_dim": 128,
             "flow_layers": 2,
