@@ -115,8 +115,7 @@ def run_episodes(
                     done[i] = True
                     bar.update(1)
             if done.any():
-                obs_new = assign(done)
-                obs = obs_new
+                obs = assign(done)
             bar.set_postfix(success=f"{sum(successes)}/{n_episodes}")
     finally:
         bar.close()

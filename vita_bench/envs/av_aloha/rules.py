@@ -76,36 +76,27 @@ def boxes_overlap(p1, R1, h1, p2, R2, h2, eps: float = 0.0) -> bool:
     return bool(np.all(np.abs(axes @ t) < r1 + r2 - eps))
 
 
-def slot_insertion_stage(
-    touch_right: bool, touch_left: bool, on_table: bool, touch_slot: bool, pin_overlap: bool
+def lift_and_place_stage(
+    touch_right: bool, touch_left: bool, on_table: bool, touch_target: bool, pin_overlap: bool
 ) -> int:
-    """SlotInsertion (max 4): both grippers hold the stick, lift it, lower it into the slot."""
+    """Two-handed lift-and-place (max 4): both grippers hold the object (1), lift it (2), it
+    touches the target off the table (3), its pin overlaps the target's pin (4)."""
     stage = 0
     if touch_right and touch_left:
         stage = 1
     if touch_right and touch_left and not on_table:
         stage = 2
-    if touch_slot and not on_table:
+    if touch_target and not on_table:
         stage = 3
     if pin_overlap:
         stage = 4
     return stage
 
 
-def hook_package_stage(
-    touch_right: bool, touch_left: bool, on_table: bool, touch_hook: bool, pin_overlap: bool
-) -> int:
-    """HookPackage (max 4): both grippers lift the package and hang its handle on the hook."""
-    stage = 0
-    if touch_right and touch_left:
-        stage = 1
-    if touch_right and touch_left and not on_table:
-        stage = 2
-    if touch_hook and not on_table:
-        stage = 3
-    if pin_overlap:
-        stage = 4
-    return stage
+slot_insertion_stage = lift_and_place_stage
+"""SlotInsertion: the target is the pink slot; the stick's pin inside the channel ends it."""
+hook_package_stage = lift_and_place_stage
+"""HookPackage: the target is the blue hook; the handle hole on the hook ends it."""
 
 
 def pour_test_tube_stage(
