@@ -10,7 +10,6 @@ control ticks over which the target is linearly interpolated from the previous o
 from __future__ import annotations
 
 import os
-import weakref
 from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless by default; must precede import mujoco
@@ -30,6 +29,7 @@ from vita_bench.envs.av_aloha.rules import (
     sphere_box_overlap,
     thread_needle_stage,
 )
+from vita_bench.envs.mujoco_render import offscreen_renderer
 
 CONTROL_DT = 0.04
 PHYSICS_DT = 0.002
@@ -234,10 +234,7 @@ class AVAlohaEnv(gym.Env):
     def _render_camera(self, camera: str) -> np.ndarray:
         if self._renderer is None:
             h, w = self.image_size
-            self._renderer = mujoco.Renderer(self.model, height=h, width=w)
-            # also free the GL context at interpreter exit if the user never calls close()
-            # (an EGL context torn down late prints a traceback)
-            self._finalizer = weakref.finalize(self, self._renderer.close)
+            self._renderer = offscreen_renderer(self.model, h, w)
         self._renderer.update_scene(self.data, camera=camera)
         return self._renderer.render().copy()
 
@@ -278,7 +275,7 @@ class AVAlohaEnv(gym.Env):
 
     def close(self):
         if self._renderer is not None:
-            self._finalizer()  # closes the renderer (once)
+            self._renderer.close()
             self._renderer = None
 
 
