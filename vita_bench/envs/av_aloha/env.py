@@ -29,7 +29,7 @@ from vita_bench.envs.av_aloha.rules import (
     sphere_box_overlap,
     thread_needle_stage,
 )
-from vita_bench.envs.mujoco_render import offscreen_renderer
+from vita_bench.envs.cameras import CameraObservations
 
 CONTROL_DT = 0.04
 PHYSICS_DT = 0.002
@@ -51,10 +51,13 @@ def finger_to_gripper(q):
     return (q - lo) / (hi - lo)
 
 
-class AVAlohaEnv(gym.Env):
+class AVAlohaEnv(CameraObservations, gym.Env):
     """Base class of the AV-ALOHA tasks; subclasses add objects, placement and stage rules."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": DEFAULT_FPS}
+    default_camera = "zed_cam_left"
+    # MuJoCo's default look, shadows included: they are depth cues for the active-vision camera
+    fast_rendering = False
 
     TASK = ""
     MAX_REWARD = 1
@@ -69,17 +72,11 @@ class AVAlohaEnv(gym.Env):
         render_mode: str | None = None,
         fps: float = DEFAULT_FPS,
     ):
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.render_pixels = bool(render_pixels)
-        self.image_size = (int(image_size[0]), int(image_size[1]))
-        self.cameras = tuple(cameras)
-        self.render_mode = render_mode
         self.fps = float(fps)
         self.n_ctrl = max(1, int(round((1.0 / self.fps) / CONTROL_DT)))
         self.metadata = dict(self.metadata, render_fps=self.fps)
 
-        h, w = self.image_size
+        h, w = int(image_size[0]), int(image_size[1])
         xml = mdl.scene_xml(
             self.objects_xml(), offscreen=(max(h, 480), max(w, 640)), contact_xml=self.contact_xml()
         )
@@ -87,10 +84,10 @@ class AVAlohaEnv(gym.Env):
         self.model.opt.timestep = PHYSICS_DT
         self.data = mujoco.MjData(self.model)
         m = self.model
-        for cam in self.cameras:
-            if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, cam) < 0:
-                names = [m.camera(i).name for i in range(m.ncam)]
-                raise ValueError(f"unknown camera {cam!r}; valid cameras: {', '.join(names)}")
+        self._setup_cameras(
+            m, self.data, render_pixels=render_pixels, image_size=image_size, cameras=cameras,
+            render_mode=render_mode,
+        )
 
         # qpos addresses of the 21-D state (gripper entries: the finger read for the state)
         self._arm_qadr = {
@@ -121,18 +118,13 @@ class AVAlohaEnv(gym.Env):
         self._is_right = np.array([n.startswith("right") for n in self.geom_names])
         self._table_id = m.geom("table").id
 
-        obs_spaces: dict[str, spaces.Space] = {}
-        if self.render_pixels:
-            obs_spaces["pixels"] = spaces.Dict(
-                {c: spaces.Box(0, 255, (h, w, 3), dtype=np.uint8) for c in self.cameras}
-            )
+        obs_spaces: dict[str, spaces.Space] = self.pixels_space()
         obs_spaces["agent_pos"] = spaces.Box(-np.inf, np.inf, (21,), dtype=np.float32)
         obs_spaces["environment_state"] = spaces.Box(
             -np.inf, np.inf, (len(self._obj_qadr),), dtype=np.float32
         )
         self.observation_space = spaces.Dict(obs_spaces)
 
-        self._renderer: mujoco.Renderer | None = None
         self._prev_action = self.rest_action()
         self.stage = 0
         self._setup_task()
@@ -217,9 +209,7 @@ class AVAlohaEnv(gym.Env):
         return self.data.geom(name).xpos.copy(), self.data.geom(name).xmat.reshape(3, 3).copy(), g.size.copy()
 
     def _get_obs(self) -> dict[str, Any]:
-        obs: dict[str, Any] = {}
-        if self.render_pixels:
-            obs["pixels"] = {c: self._render_camera(c) for c in self.cameras}
+        obs: dict[str, Any] = self.pixels_obs()
         obs["agent_pos"] = self.get_state().astype(np.float32)
         obs["environment_state"] = self.data.qpos[self._obj_qadr].astype(np.float32)
         return obs
@@ -230,13 +220,6 @@ class AVAlohaEnv(gym.Env):
             "stage": int(self.stage),
             "max_reward": int(self.MAX_REWARD),
         }
-
-    def _render_camera(self, camera: str) -> np.ndarray:
-        if self._renderer is None:
-            h, w = self.image_size
-            self._renderer = offscreen_renderer(self.model, h, w)
-        self._renderer.update_scene(self.data, camera=camera)
-        return self._renderer.render().copy()
 
     # -- gym API -----------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -268,15 +251,8 @@ class AVAlohaEnv(gym.Env):
         terminated = info["is_success"]
         return self._get_obs(), float(self.stage), terminated, False, info
 
-    def render(self):
-        if self.render_mode != "rgb_array":
-            return None
-        return self._render_camera(self.cameras[0] if self.cameras else "zed_cam_left")
-
     def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self.close_renderer()
 
 
 # ----------------------------------------------------------------------------------------------

@@ -29,7 +29,7 @@ import numpy as np
 from gymnasium import spaces
 
 from vita_bench.envs.closebox.scene import ARM_JOINTS, FINGER_JOINTS, build_model
-from vita_bench.envs.mujoco_render import fast_renderer
+from vita_bench.envs.cameras import CameraObservations
 
 FPS = 20
 PHYSICS_DT = 0.002
@@ -43,8 +43,10 @@ BOX_YAW_RANGE = (-0.3, 0.3)
 ENV_STATE_DIM = 8
 
 
-class CloseBoxEnv(gym.Env):
+class CloseBoxEnv(CameraObservations, gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": FPS}
+    default_camera = "head_cam"
+    # all geom groups drawn: Franka's collision meshes are group 3, hidden by MuJoCo by default
 
     def __init__(
         self,
@@ -53,19 +55,13 @@ class CloseBoxEnv(gym.Env):
         cameras: tuple[str, ...] | list[str] = ("head_cam",),
         render_mode: str | None = None,
     ):
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.render_pixels = bool(render_pixels)
-        self.image_size = (int(image_size[0]), int(image_size[1]))
-        self.cameras = tuple(cameras)
-        self.render_mode = render_mode
-
         self.model = build_model()
         self.data = mujoco.MjData(self.model)
         m = self.model
-        for cam in self.cameras:
-            if mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, cam) < 0:
-                raise ValueError(f"unknown camera {cam!r}")
+        self._setup_cameras(
+            m, self.data, render_pixels=render_pixels, image_size=image_size, cameras=cameras,
+            render_mode=render_mode,
+        )
         self._qadr = np.array([m.jnt_qposadr[m.joint(j).id] for j in ARM_JOINTS + FINGER_JOINTS])
         self._lid_qadr = m.jnt_qposadr[m.joint("lid_hinge").id]
         self._box = m.body("box").id
@@ -78,15 +74,9 @@ class CloseBoxEnv(gym.Env):
         obs_spaces: dict[str, spaces.Space] = {
             "agent_pos": spaces.Box(-np.inf, np.inf, (9,), np.float32),
             "environment_state": spaces.Box(-np.inf, np.inf, (ENV_STATE_DIM,), np.float32),
+            **self.pixels_space(),
         }
-        if self.render_pixels:
-            h, w = self.image_size
-            obs_spaces["pixels"] = spaces.Dict(
-                {c: spaces.Box(0, 255, (h, w, 3), np.uint8) for c in self.cameras}
-            )
         self.observation_space = spaces.Dict(obs_spaces)
-        self._renderer = None
-        self._scene_option = None
         self.box_yaw = 0.0
 
     # -- state ---------------------------------------------------------------------------------
@@ -108,30 +98,13 @@ class CloseBoxEnv(gym.Env):
 
     def _obs(self) -> dict[str, Any]:
         box = self.data.xpos[self._box]
-        obs: dict[str, Any] = {
+        return {
             "agent_pos": self.data.qpos[self._qadr].astype(np.float32),
             "environment_state": np.array(
                 [self.lid_angle, *box, self.box_yaw, *self.flap_pos()], dtype=np.float32
             ),
+            **self.pixels_obs(),
         }
-        if self.render_pixels:
-            obs["pixels"] = {c: self.render_camera(c) for c in self.cameras}
-        return obs
-
-    # -- rendering -----------------------------------------------------------------------------
-    def render_camera(self, camera: str) -> np.ndarray:
-        """An upright HxWx3 uint8 image from ``camera`` at ``image_size``."""
-        if self._renderer is None:
-            h, w = self.image_size
-            # Franka visual meshes are group 0, its collision meshes group 3 (hidden by default)
-            self._renderer, self._scene_option = fast_renderer(self.model, h, w)
-        self._renderer.update_scene(self.data, camera=camera, scene_option=self._scene_option)
-        return self._renderer.render().copy()
-
-    def render(self):
-        if self.render_mode == "rgb_array":
-            return self.render_camera(self.cameras[0])
-        return None
 
     # -- gymnasium API -------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -160,6 +133,4 @@ class CloseBoxEnv(gym.Env):
         return self._obs(), float(success), success, False, {"is_success": success}
 
     def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self.close_renderer()

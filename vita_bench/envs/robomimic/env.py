@@ -40,7 +40,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from vita_bench.envs.mujoco_render import fast_renderer
+from vita_bench.envs.cameras import CameraObservations
 from vita_bench.envs.robomimic._robosuite import import_robosuite
 
 AGENT_POS_KEYS: tuple[str, ...] = (
@@ -59,10 +59,12 @@ ENV_STATE_DIM = 14
 CONTROL_FREQ = 20
 
 
-class RobosuiteEnv(gym.Env):
+class RobosuiteEnv(CameraObservations, gym.Env):
     """Gymnasium wrapper of one robosuite manipulation task (Panda, OSC_POSE, 20 Hz)."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": CONTROL_FREQ}
+    default_camera = "agentview"
+    hidden_geom_groups = (0,)  # as robosuite's cameras: visual geoms only (collision is group 0)
 
     robosuite_env_name: str = ""
     object_name: str = ""
@@ -74,13 +76,8 @@ class RobosuiteEnv(gym.Env):
         cameras: tuple[str, ...] | list[str] = ("agentview",),
         render_mode: str | None = None,
     ):
-        if render_mode not in (None, "rgb_array"):
+        if render_mode not in (None, "rgb_array"):  # checked before the slow robosuite build
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        self.render_pixels = bool(render_pixels)
-        self.image_size = (int(image_size[0]), int(image_size[1]))
-        self.cameras = tuple(cameras)
-        self.render_mode = render_mode
-
         suite = import_robosuite()
         from robosuite.controllers import load_composite_controller_config
 
@@ -101,21 +98,16 @@ class RobosuiteEnv(gym.Env):
         )
         self._model = self._env.sim.model._model
         self._data = self._env.sim.data._data
-        for cam in self.cameras:
-            if self._env.sim.model.camera_name2id(cam) < 0:  # pragma: no cover
-                raise ValueError(f"unknown camera {cam!r}")
-        self._renderer = None
-        self._render_options = None
+        self._setup_cameras(
+            self._model, self._data, render_pixels=render_pixels, image_size=image_size,
+            cameras=cameras, render_mode=render_mode,
+        )
 
         obs_spaces: dict[str, spaces.Space] = {
             "agent_pos": spaces.Box(-np.inf, np.inf, (AGENT_POS_DIM,), np.float32),
             "environment_state": spaces.Box(-np.inf, np.inf, (ENV_STATE_DIM,), np.float32),
+            **self.pixels_space(),
         }
-        if self.render_pixels:
-            h, w = self.image_size
-            obs_spaces["pixels"] = spaces.Dict(
-                {cam: spaces.Box(0, 255, (h, w, 3), np.uint8) for cam in self.cameras}
-            )
         self.observation_space = spaces.Dict(obs_spaces)
         self.action_space = spaces.Box(-1.0, 1.0, (7,), np.float32)
         self._last_raw: dict[str, np.ndarray] = {}
@@ -143,25 +135,6 @@ class RobosuiteEnv(gym.Env):
         robot = self._env.robots[0]
         return np.array(self._env.sim.data.site_xpos[robot.eef_site_id["right"]])
 
-    # -- rendering ---------------------------------------------------------------------------------
-    def _ensure_renderer(self):
-        if self._renderer is None:
-            h, w = self.image_size
-            # as robosuite's cameras do: visual geoms only (collision geoms are group 0)
-            self._renderer, self._render_options = fast_renderer(self._model, h, w, hide_groups=(0,))
-        return self._renderer
-
-    def render_camera(self, camera: str) -> np.ndarray:
-        """An upright HxWx3 uint8 image from ``camera`` at ``image_size``."""
-        renderer = self._ensure_renderer()
-        renderer.update_scene(self._data, camera=camera, scene_option=self._render_options)
-        return renderer.render().copy()
-
-    def render(self):
-        if self.render_mode == "rgb_array":
-            return self.render_camera(self.cameras[0])
-        return None
-
     # -- gymnasium API -------------------------------------------------------------------------------
     def _obs(self, raw: dict[str, np.ndarray]) -> dict[str, Any]:
         self._last_raw = raw
@@ -170,9 +143,8 @@ class RobosuiteEnv(gym.Env):
                 np.float32
             ),
             "environment_state": np.asarray(raw["object-state"], dtype=np.float32).ravel(),
+            **self.pixels_obs(),
         }
-        if self.render_pixels:
-            obs["pixels"] = {cam: self.render_camera(cam) for cam in self.cameras}
         return obs
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -194,9 +166,7 @@ class RobosuiteEnv(gym.Env):
         return self._obs(raw), float(reward), success, False, {"is_success": success}
 
     def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self.close_renderer()
         if getattr(self, "_env", None) is not None:
             self._env.close()
             self._env = None
