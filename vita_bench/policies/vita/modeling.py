@@ -91,7 +91,27 @@ class FlowLayer(nn.Module):
         return torch.addcmul(x, gate, self.mlp(torch.addcmul(shift, self.norm(x), scale1)))
 
 
-class SimpleFlowNet(nn.Module):
+class TimeModulatedFlowNet(nn.Module):
+    """v(z_t, t) = output(layers(input(z_t))), every layer modulated by the flow time alone.
+
+    Subclasses build ``input``, ``time``, ``layers`` (each with a ``modulation`` head and a
+    ``split_modulation``) and ``output``; VITA's cached-modulation solver serves all of them.
+    """
+
+    def modulations(self, t: torch.Tensor) -> list[torch.Tensor]:
+        """Per-layer modulation vectors for flow times ``t``; they depend on t alone."""
+        emb = self.time(t)
+        return [layer.modulation(emb) for layer in self.layers]
+
+    def forward(self, z: torch.Tensor, t: torch.Tensor, modulations: list | None = None):
+        mods = modulations if modulations is not None else self.modulations(t)
+        x = self.input(z)
+        for layer, mod in zip(self.layers, mods):
+            x = layer(x, mod)
+        return self.output(x)
+
+
+class SimpleFlowNet(TimeModulatedFlowNet):
     """The conditioning-free MLP velocity net v(z_t, t)."""
 
     def __init__(self, dim: int, n_layers: int, mlp_ratio: float, sinusoid_dim: int):
@@ -109,17 +129,6 @@ class SimpleFlowNet(nn.Module):
             if isinstance(m, nn.Linear):
                 nn.init.normal_(m.weight, std=0.02)
 
-    def modulations(self, t: torch.Tensor) -> list[torch.Tensor]:
-        """Per-layer modulation vectors for flow times ``t``; they depend on t alone."""
-        emb = self.time(t)
-        return [layer.modulation(emb) for layer in self.layers]
-
-    def forward(self, z: torch.Tensor, t: torch.Tensor, modulations: list[torch.Tensor] | None = None):
-        mods = modulations if modulations is not None else self.modulations(t)
-        x = self.input(z)
-        for layer, mod in zip(self.layers, mods):
-            x = layer(x, mod)
-        return self.output(x)
 
 
 class TokenMix(nn.Module):
@@ -160,12 +169,8 @@ class GridActionDecoder(nn.Module):
         return self.mlp(self.mix(z))
 
 
-class GridFlowNet(nn.Module):
-    """Conditioning-free transformer velocity net on latent tokens: v(z_t, t), z_t (B, N, L).
-
-    Same interface as :class:`SimpleFlowNet` (``time``, ``layers[i].modulation``,
-    ``modulations(t)``), so VITA's cached-modulation solver serves both.
-    """
+class GridFlowNet(TimeModulatedFlowNet):
+    """Conditioning-free transformer velocity net on latent tokens: v(z_t, t), z_t (B, N, L)."""
 
     def __init__(self, dim: int, n_tokens: int, n_layers: int, n_heads: int, mlp_ratio: float,
                  sinusoid_dim: int, dropout: float):
@@ -177,16 +182,6 @@ class GridFlowNet(nn.Module):
         self.output = nn.Sequential(nn.LayerNorm(dim), nn.Linear(dim, dim))
         init_flow_weights(self, self.time.mlp)
 
-    def modulations(self, t: torch.Tensor) -> list[torch.Tensor]:
-        emb = self.time(t)
-        return [layer.modulation(emb) for layer in self.layers]
-
-    def forward(self, z: torch.Tensor, t: torch.Tensor, modulations: list[torch.Tensor] | None = None):
-        mods = modulations if modulations is not None else self.modulations(t)
-        x = self.input(z)
-        for layer, mod in zip(self.layers, mods):
-            x = layer(x, mod)
-        return self.output(x)
 
 
 class VITAPolicy(Policy):
