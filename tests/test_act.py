@@ -3,12 +3,9 @@
 import pytest
 import torch
 
-from vita_bench.cli import main
-from vita_bench.datasets.store import EpisodeStore
+from policy_helpers import PAPER_SPEC, STATE_SPEC, checkpoint_round_trip, cli_train_and_eval, fit, same_actions
 from vita_bench.policies.act import ACTConfig, ACTPolicy
 from vita_bench.policies.base import PolicySpec
-from vita_bench.policies.runner import build_runner
-from vita_bench.training.checkpoint import config_to_dict, load_checkpoint, runner_from_checkpoint, save_checkpoint
 from vita_bench.training.schedule import make_optimizer
 
 
@@ -29,8 +26,7 @@ def batch(b=8, s=6, d=2, seed=0, image=False):
 
 
 def test_paper_size_model_and_optimizer():
-    spec = PolicySpec("ThreadNeedle", "image", 21, 21, image_shape=(3, 240, 320), crop_shape=(224, 308))
-    policy = ACTPolicy(ACTConfig(), spec)
+    policy = ACTPolicy(ACTConfig(), PAPER_SPEC)
     cfg = policy.config
     assert (cfg.dim_model, cfg.n_heads, cfg.dim_feedforward, cfg.n_encoder_layers, cfg.n_decoder_layers) == (
         512, 8, 3200, 4, 1)
@@ -53,14 +49,7 @@ def test_loss_decreases_kl_only_with_actions(image):
                       image_shape=(3, 40, 40) if image else None, crop_shape=(32, 32) if image else None)
     policy = ACTPolicy(tiny(), spec)
     b = batch(b=4 if image else 8, image=image)
-    opt = torch.optim.Adam(policy.parameters(), lr=1e-3)
-    losses = []
-    for _ in range(25 if image else 40):
-        loss, terms = policy.compute_loss(b)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(loss.item())
+    losses, terms = fit(policy, b, 25 if image else 40, lr=1e-3, optimizer=torch.optim.Adam)
     assert set(terms) == {"l1", "kl"} and losses[-1] < 0.5 * losses[0]
 
     policy.eval()
@@ -76,7 +65,7 @@ def test_loss_decreases_kl_only_with_actions(image):
 
 def test_padded_actions_are_masked_out_of_the_l1():
     torch.manual_seed(0)
-    policy = ACTPolicy(tiny(use_vae=False), PolicySpec("PushT", "state", 2, 6))
+    policy = ACTPolicy(tiny(use_vae=False), STATE_SPEC)
     b = batch()
     loss, terms = policy.compute_loss(b)
     assert "kl" not in terms
@@ -85,21 +74,12 @@ def test_padded_actions_are_masked_out_of_the_l1():
     assert policy.compute_loss(b2)[0].item() == pytest.approx(loss.item())
 
 
+OVERRIDES = {"dim_model": "32", "dim_feedforward": "64", "state_hidden_dim": "32"}
+
+
 def test_checkpoint_round_trip(pusht_store_path, tmp_path):
-    stats = EpisodeStore.load(pusht_store_path).attrs["stats"]
-    runner = build_runner("act", "PushT", "state", stats, "cpu", {"dim_model": "32", "dim_feedforward": "64"})
-    payload = {"policy": "act", "config": config_to_dict(runner.policy.config), "task": "PushT", "obs_mode": "state",
-               "stats": stats, "model": runner.eval().state_dict()}
-    restored = runner_from_checkpoint(load_checkpoint(save_checkpoint(tmp_path / "act.pt", payload)))
-    obs = {"state": torch.randn(2, runner.spec.state_dim).numpy()}
-    a = runner.predict_actions(obs)
-    assert (a == restored.predict_actions(obs)).all() and a.shape == (2, 8, 2)
+    assert same_actions(*checkpoint_round_trip("act", OVERRIDES, pusht_store_path, tmp_path))
 
 
 def test_cli_train_and_eval(pusht_store_path, tmp_path, monkeypatch):
-    monkeypatch.chdir(tmp_path)
-    args = ["--policy", "act", "--task", "PushT", "--obs", "state", "--demos-path", str(pusht_store_path),
-            "--preset", "cpu", "--set", "dim_model=32", "--set", "dim_feedforward=64", "--set", "state_hidden_dim=32",
-            "--quiet"]
-    assert main(["train", *args, "--steps", "3", "--batch-size", "8", "--eval-every", "0"]) == 0
-    assert main(["eval", *args, "--episodes", "2", "--envs", "2", "--vectorization", "sync"]) == 0
+    cli_train_and_eval("act", OVERRIDES, pusht_store_path, tmp_path, monkeypatch)

@@ -2,12 +2,11 @@
 
 import torch
 
-from vita_bench.cli import main
-from vita_bench.datasets.store import EpisodeStore
-from vita_bench.policies.base import PolicySpec
-from vita_bench.policies.runner import build_runner
+from policy_helpers import (
+    IMAGE_SPEC, PAPER_SPEC, STATE_SPEC, checkpoint_round_trip, cli_train_and_eval, count_params, fit, same_actions,
+    state_batch,
+)
 from vita_bench.policies.vita import VITAConfig, VITAPolicy
-from vita_bench.training.checkpoint import config_to_dict, load_checkpoint, runner_from_checkpoint, save_checkpoint
 
 
 def tiny(**kw):
@@ -16,16 +15,9 @@ def tiny(**kw):
     return VITAConfig(**{**base, **kw})
 
 
-def state_batch(b=16, s=6, d=2, seed=0):
-    g = torch.Generator().manual_seed(seed)
-    return {"state": torch.randn(b, s, generator=g), "action": torch.randn(b, 16, d, generator=g),
-            "action_is_pad": torch.zeros(b, 16, dtype=torch.bool)}
-
-
 def test_paper_size_parameter_count_and_shapes():
-    spec = PolicySpec("ThreadNeedle", "image", 21, 21, image_shape=(3, 240, 320), crop_shape=(224, 308))
-    policy = VITAPolicy(VITAConfig(variant="grid"), spec).eval()
-    total = sum(p.numel() for p in policy.parameters())
+    policy = VITAPolicy(VITAConfig(variant="grid"), PAPER_SPEC).eval()
+    total = count_params(policy)
     assert abs(total / 1e6 - 31.80) / 31.80 < 0.02  # Table 1: 31.80 M (ours: 31.95 M)
     assert policy.conditioning_modules() == []
     with torch.no_grad():
@@ -37,35 +29,26 @@ def test_paper_size_parameter_count_and_shapes():
 
 def test_loss_decreases_and_fld_reaches_the_encoder():
     torch.manual_seed(0)
-    policy = VITAPolicy(tiny(), PolicySpec("PushT", "state", 2, 6))
-    batch = state_batch()
-    opt = torch.optim.AdamW(policy.parameters(), lr=1e-3)
-    losses = []
-    for _ in range(40):
-        loss, terms = policy.compute_loss(batch)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(loss.item())
+    policy = VITAPolicy(tiny(), STATE_SPEC)
+    losses, terms = fit(policy, state_batch(), 40, lr=1e-3)
     assert set(terms) >= {"fm", "flc", "fld", "ae", "enc_nce"}
     assert losses[-1] < 0.5 * losses[0]
 
     cfg = tiny(fm_weight=0.0, ae_weight=0.0, flc_weight=0.0, enc_contrastive_weight=0.0)
-    policy = VITAPolicy(cfg, PolicySpec("PushT", "state", 2, 6))
+    policy = VITAPolicy(cfg, STATE_SPEC)
     policy.compute_loss(state_batch())[0].backward()
     assert sum(p.grad.abs().sum() for p in policy.observer.parameters()) > 0
     assert all(p.grad is None or p.grad.abs().sum() == 0 for p in policy.action_encoder.parameters())
 
 
 def test_cached_inference_matches_the_differentiable_solver_and_image_mode():
-    policy = VITAPolicy(tiny(), PolicySpec("PushT", "state", 2, 6)).eval()
+    policy = VITAPolicy(tiny(), STATE_SPEC).eval()
     z0 = torch.randn(3, 10, 32)
     with torch.no_grad():
         cached = policy.solve(z0)
     torch.testing.assert_close(cached, policy.solve(z0.clone().requires_grad_()).detach())
 
-    spec = PolicySpec("PushT", "image", 3, 2, image_shape=(3, 40, 40), crop_shape=(32, 32))
-    policy = VITAPolicy(tiny(variational=True), spec)
+    policy = VITAPolicy(tiny(variational=True), IMAGE_SPEC)
     obs = {"state": torch.randn(2, 2), "image": torch.rand(2, 3, 40, 40)}
     _, terms = policy.compute_loss({**obs, "action": torch.randn(2, 16, 3)})
     assert terms["kl"] > 0
@@ -74,17 +57,6 @@ def test_cached_inference_matches_the_differentiable_solver_and_image_mode():
 
 
 def test_checkpoint_round_trip_and_cli(pusht_store_path, tmp_path, monkeypatch):
-    stats = EpisodeStore.load(pusht_store_path).attrs["stats"]
     overrides = {"variant": "grid", "latent_dim": "32", "flow_layers": "1", "flow_heads": "4"}
-    runner = build_runner("vita", "PushT", "state", stats, "cpu", overrides).eval()
-    payload = {"policy": "vita", "config": config_to_dict(runner.policy.config), "task": "PushT",
-               "obs_mode": "state", "stats": stats, "model": runner.state_dict()}
-    restored = runner_from_checkpoint(load_checkpoint(save_checkpoint(tmp_path / "vita.pt", payload)))
-    obs = {"state": torch.randn(2, runner.spec.state_dim).numpy()}
-    assert (runner.predict_actions(obs) == restored.predict_actions(obs)).all()
-
-    monkeypatch.chdir(tmp_path)
-    args = ["--policy", "vita", "--task", "PushT", "--obs", "state", "--demos-path", str(pusht_store_path),
-            "--preset", "cpu", *[a for k, v in overrides.items() for a in ("--set", f"{k}={v}")], "--quiet"]
-    assert main(["train", *args, "--steps", "3", "--batch-size", "8", "--eval-every", "0"]) == 0
-    assert main(["eval", *args, "--episodes", "2", "--envs", "2", "--vectorization", "sync"]) == 0
+    assert same_actions(*checkpoint_round_trip("vita", overrides, pusht_store_path, tmp_path))
+    cli_train_and_eval("vita", overrides, pusht_store_path, tmp_path, monkeypatch)

@@ -1,0 +1,68 @@
+"""Checks every policy's tests share: tiny batches, a short fit, checkpoint round trip, CLI run."""
+
+from __future__ import annotations
+
+import torch
+
+from vita_bench.cli import main
+from vita_bench.datasets.store import EpisodeStore
+from vita_bench.policies.base import PolicySpec
+from vita_bench.policies.runner import PolicyRunner, build_runner
+from vita_bench.training.checkpoint import config_to_dict, load_checkpoint, runner_from_checkpoint, save_checkpoint
+
+PAPER_SPEC = PolicySpec("ThreadNeedle", "image", 21, 21, image_shape=(3, 240, 320), crop_shape=(224, 308))
+"""The paper's ThreadNeedle setting, at which Table 1 counts parameters."""
+STATE_SPEC = PolicySpec("PushT", "state", 2, 6)
+IMAGE_SPEC = PolicySpec("PushT", "image", 3, 2, image_shape=(3, 40, 40), crop_shape=(32, 32))
+
+
+def count_params(*modules: torch.nn.Module) -> int:
+    return sum(p.numel() for m in modules for p in m.parameters())
+
+
+def state_batch(b: int = 16, s: int = 6, d: int = 2, seed: int = 0) -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    return {"state": torch.randn(b, s, generator=g), "action": torch.randn(b, 16, d, generator=g),
+            "action_is_pad": torch.zeros(b, 16, dtype=torch.bool)}
+
+
+def fit(policy, batch, steps: int, lr: float, optimizer=torch.optim.AdamW) -> tuple[list[float], dict]:
+    """``steps`` optimizer steps on one batch; the losses and the last step's loss terms."""
+    opt = optimizer(policy.parameters(), lr=lr)
+    losses = []
+    for _ in range(steps):
+        loss, terms = policy.compute_loss(batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    return losses, terms
+
+
+def checkpoint_round_trip(policy: str, overrides: dict[str, str], store_path, tmp_path) -> tuple[PolicyRunner, PolicyRunner]:
+    """A state-PushT runner built from ``overrides`` and the one restored from its saved checkpoint."""
+    stats = EpisodeStore.load(store_path).attrs["stats"]
+    runner = build_runner(policy, "PushT", "state", stats, "cpu", overrides).eval()
+    payload = {"policy": policy, "config": config_to_dict(runner.policy.config), "task": "PushT",
+               "obs_mode": "state", "stats": stats, "model": runner.state_dict()}
+    restored = runner_from_checkpoint(load_checkpoint(save_checkpoint(tmp_path / f"{policy}.pt", payload)))
+    return runner, restored
+
+
+def same_actions(runner: PolicyRunner, restored: PolicyRunner, seed: int = 3) -> bool:
+    """Both runners give the same (2, n_action_steps, D) actions for one random observation batch."""
+    obs = {"state": torch.randn(2, runner.spec.state_dim).numpy()}
+    torch.manual_seed(seed)
+    a = runner.predict_actions(obs)
+    torch.manual_seed(seed)
+    b = restored.predict_actions(obs)
+    return a.shape == (2, 8, 2) and bool((a == b).all())
+
+
+def cli_train_and_eval(policy: str, overrides: dict[str, str], store_path, tmp_path, monkeypatch) -> None:
+    """``vita-bench train`` for 3 steps, then ``eval`` on 2 episodes, both exiting 0."""
+    monkeypatch.chdir(tmp_path)
+    args = ["--policy", policy, "--task", "PushT", "--obs", "state", "--demos-path", str(store_path),
+            "--preset", "cpu", *[a for k, v in overrides.items() for a in ("--set", f"{k}={v}")], "--quiet"]
+    assert main(["train", *args, "--steps", "3", "--batch-size", "8", "--eval-every", "0"]) == 0
+    assert main(["eval", *args, "--episodes", "2", "--envs", "2", "--vectorization", "sync"]) == 0
