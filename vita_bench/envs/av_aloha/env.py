@@ -145,6 +145,11 @@ class AVAlohaEnv(CameraObservations, gym.Env):
     def _reset_task(self) -> None:
         """Place objects (``self.np_random``) and clear sticky flags."""
 
+    def place_body(self, joint: str, x: float, y: float, z: float = 0.0) -> None:
+        """Put the free body of ``joint`` at (x, y, z), upright (identity orientation)."""
+        a = self.model.joint(joint).qposadr[0]
+        self.data.qpos[a : a + 7] = [x, y, z, 1, 0, 0, 0]
+
     def _compute_stage(self) -> int:
         raise NotImplementedError
 
@@ -285,8 +290,7 @@ class CubeTransferEnv(AVAlohaEnv):
         self.grasped_right = False
         x = self.np_random.uniform(-0.05, 0.05)
         y = self.np_random.uniform(0.05, 0.15)
-        adr = self.model.joint("cube_joint").qposadr[0]
-        self.data.qpos[adr : adr + 7] = [x, y, 0.0, 1, 0, 0, 0]
+        self.place_body("cube_joint", x, y)
 
     def contact_facts(self) -> dict[str, bool]:
         return {
@@ -346,10 +350,8 @@ class ThreadNeedleEnv(AVAlohaEnv):
         r = self.np_random
         nx, ny = r.uniform(0.15, 0.2), r.uniform(-0.025, 0.1)
         wx, wy = r.uniform(-0.025, 0.025), r.uniform(-0.025, 0.1)
-        a = self.model.joint("needle_joint").qposadr[0]
-        self.data.qpos[a : a + 7] = [nx, ny, 0.0, 1, 0, 0, 0]
-        a = self.model.joint("wall_joint").qposadr[0]
-        self.data.qpos[a : a + 7] = [wx, wy, 0.0, 1, 0, 0, 0]
+        self.place_body("needle_joint", nx, ny)
+        self.place_body("wall_joint", wx, wy)
 
     def contact_facts(self) -> dict[str, bool]:
         # Pin overlaps are computed geometrically (the pins carry no collision).
@@ -411,10 +413,8 @@ class SlotInsertionEnv(AVAlohaEnv):
         r = self.np_random
         sx, sy = r.uniform(-0.05, 0.05), r.uniform(0.10, 0.15)
         kx, ky = r.uniform(-0.08, 0.08), r.uniform(-0.10, 0.0)
-        a = self.model.joint("slot_joint").qposadr[0]
-        self.data.qpos[a : a + 7] = [sx, sy, 0.0, 1, 0, 0, 0]
-        a = self.model.joint("stick_joint").qposadr[0]
-        self.data.qpos[a : a + 7] = [kx, ky, 0.0, 1, 0, 0, 0]
+        self.place_body("slot_joint", sx, sy)
+        self.place_body("stick_joint", kx, ky)
 
     def contact_facts(self) -> dict[str, bool]:
         return {
@@ -477,10 +477,8 @@ class HookPackageEnv(AVAlohaEnv):
         r = self.np_random
         hx, hz = r.uniform(-0.1, 0.1), r.uniform(0.2, 0.3)
         px, py = r.uniform(-0.1, 0.1), r.uniform(0.0, 0.15)
-        a = self.model.joint("hook_joint").qposadr[0]
-        self.data.qpos[a : a + 7] = [hx, 0.3, hz, 1, 0, 0, 0]
-        a = self.model.joint("package_joint").qposadr[0]
-        self.data.qpos[a : a + 7] = [px, py, 0.0, 1, 0, 0, 0]
+        self.place_body("hook_joint", hx, 0.3, hz)
+        self.place_body("package_joint", px, py)
 
     def contact_facts(self) -> dict[str, bool]:
         p, R, size = self.geom_box("pin-hook")
@@ -545,8 +543,7 @@ class PourTestTubeEnv(AVAlohaEnv):
         x1, y1 = r.uniform(0.05, 0.1), r.uniform(-0.05, 0.05)
         x2, y2 = r.uniform(-0.1, -0.05), r.uniform(-0.05, 0.05)
         for j, (x, y) in (("ball_joint", (x1, y1)), ("tube1_joint", (x1, y1)), ("tube2_joint", (x2, y2))):
-            a = self.model.joint(j).qposadr[0]
-            self.data.qpos[a : a + 7] = [x, y, 0.0, 1, 0, 0, 0]
+            self.place_body(j, x, y)
 
     def contact_facts(self) -> dict[str, bool]:
         ball = self.data.geom("ball").xpos
