@@ -4,7 +4,7 @@ Env speed: environment steps per second at the task's 25/3 Hz (3 control ticks x
 steps per env step), replaying the actions of one recorded expert episode (so the arms and
 objects do what they do in demonstrations), once without any camera and once rendering
 ``zed_cam_left`` at the given size (default 240x320).  Expert: success rate and episodes per
-minute over ``--episodes`` seeded episodes, state only (``render_pixels=False``).
+minute over ``--episodes`` seeded episodes, state only, exactly as `vita-bench demos` records them.
 
     MUJOCO_GL=egl python benchmarks/av_aloha_env_speed.py --episodes 100
     python benchmarks/av_aloha_env_speed.py --tasks CubeTransfer --episodes 0 --cam-steps 60
@@ -14,9 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
-import sys
 import time
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -25,32 +23,15 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import vita_bench  # noqa: E402,F401
-from vita_bench.envs import get_task, make_expert  # noqa: E402
+from vita_bench.datasets.demos import expert_trial, recorded_episodes  # noqa: E402
+from vita_bench.envs import get_task  # noqa: E402
 
 
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    if n == 0:
-        return (0.0, 0.0)
-    p = k / n
-    den = 1 + z * z / n
-    c = (p + z * z / (2 * n)) / den
-    h = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return (max(0.0, c - h), min(1.0, c + h))
-
-
-def run_expert(name: str, seed: int, env) -> tuple[bool, list[np.ndarray], int]:
-    expert = make_expert(name, env, seed=seed)
-    obs, info = env.reset(seed=seed)
-    expert.reset(obs, info)
-    actions, success = [], False
-    for t in range(get_task(name).max_episode_steps):
-        a = expert.act(obs, info)
-        actions.append(a)
-        obs, _, terminated, truncated, info = env.step(a)
-        success |= bool(info["is_success"])
-        if terminated or truncated:
-            break
-    return success, actions, t + 1
+def expert_actions(name: str, seed: int) -> np.ndarray:
+    """The actions of one recorded expert episode (state only)."""
+    with recorded_episodes(name, [seed], with_images=False) as results:
+        episode, _ = next(results)
+    return episode["action"]
 
 
 def env_speed(name: str, actions: list[np.ndarray], n_steps: int, **kwargs) -> tuple[float, float]:
@@ -83,14 +64,14 @@ def main(argv=None) -> int:
     ap.add_argument("--image-size", type=int, nargs=2, default=(240, 320), metavar=("H", "W"))
     ap.add_argument("--camera", default="zed_cam_left")
     ap.add_argument("--seed", type=int, default=0, help="first expert seed")
+    ap.add_argument("--workers", type=int, default=1, help="expert processes (episodes/min is per run)")
     ap.add_argument("--json", help="write the results here as JSON")
     args = ap.parse_args(argv)
 
     results = []
     for name in args.tasks:
         spec = get_task(name)
-        env = gym.make(spec.gym_id, render_pixels=False)
-        ok, actions, _ = run_expert(name, 0, env)
+        actions = expert_actions(name, 0)
         row: dict = {"task": name, "fps": spec.fps}
         row["steps_per_s_no_camera"], row["steps_per_cpu_s_no_camera"] = env_speed(
             name, actions, args.steps, render_pixels=False
@@ -104,23 +85,13 @@ def main(argv=None) -> int:
         )
         row["camera"] = f"{args.camera} {args.image_size[0]}x{args.image_size[1]}"
         if args.episodes > 0:
-            k, lens = 0, []
-            t0 = time.perf_counter()
-            for s in range(args.seed, args.seed + args.episodes):
-                success, _, n = run_expert(name, s, env)
-                k += success
-                lens.append(n)
-                print(f"\r{name}: episode {s - args.seed + 1}/{args.episodes}, {k} successes",
-                      end="", file=sys.stderr, flush=True)
-            print(file=sys.stderr)
-            dt = time.perf_counter() - t0
-            lo, hi = wilson(k, args.episodes)
+            trial = expert_trial(name, args.episodes, args.seed, workers=args.workers)
             row.update(
-                expert_episodes=args.episodes, expert_successes=k, expert_success_rate=k / args.episodes,
-                expert_wilson95=(lo, hi), episodes_per_min=60 * args.episodes / dt,
-                mean_episode_steps=float(np.mean(lens)),
+                expert_episodes=trial["episodes"], expert_successes=trial["successes"],
+                expert_success_rate=trial["success_rate"], expert_wilson95=tuple(trial["wilson95"]),
+                episodes_per_min=trial["episodes_per_min"], mean_episode_steps=trial["mean_length"],
+                expert_failed_seeds=trial["failed_seeds"],
             )
-        env.close()
         results.append(row)
 
     print("steps/s: wall clock (per CPU-second of this process in brackets; the latter does not")

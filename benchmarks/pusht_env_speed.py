@@ -12,10 +12,10 @@ import argparse
 import time
 
 import gymnasium as gym
-import numpy as np
 
 import vita_bench  # noqa: F401  (registers the tasks)
-from vita_bench.envs.pusht.expert import PushTExpert, planning_tables
+from vita_bench.datasets.demos import expert_trial
+from vita_bench.envs.pusht.expert import planning_tables
 
 ENV_ID = "vita_bench/PushT-v0"
 
@@ -37,28 +37,6 @@ def env_steps_per_second(render_pixels: bool, steps: int, seed: int) -> tuple[fl
     return steps / wall, steps / cpu
 
 
-def expert_rollouts(episodes: int, seed: int, render_pixels: bool):
-    """Success count, mean length and wall time of ``episodes`` expert episodes."""
-    planning_tables()  # built once per process; not part of the per-episode cost
-    env = gym.make(ENV_ID, render_pixels=render_pixels)
-    successes, lengths = 0, []
-    start = time.perf_counter()
-    for episode in range(episodes):
-        obs, info = env.reset(seed=seed + episode)
-        expert = PushTExpert(env.unwrapped, np.random.default_rng(seed + episode))
-        expert.reset(obs, info)
-        terminated = truncated = False
-        steps = 0
-        while not (terminated or truncated):
-            obs, _, terminated, truncated, info = env.step(expert.act(obs, info))
-            steps += 1
-        successes += bool(info["is_success"])
-        lengths.append(steps)
-    elapsed = time.perf_counter() - start
-    env.close()
-    return successes, float(np.mean(lengths)), elapsed
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--steps", type=int, default=5000, help="env steps per observation mode")
@@ -75,11 +53,12 @@ def main() -> None:
         )
     if args.expert_episodes > 0:
         n = args.expert_episodes
-        wins, mean_len, elapsed = expert_rollouts(n, args.seed, args.expert_pixels)
+        planning_tables()  # built once per process; not part of the per-episode cost
+        trial = expert_trial("PushT", n, args.seed, with_images=args.expert_pixels)
         obs = "pixels" if args.expert_pixels else "state"
         print(
-            f"{'expert':>16}: success {wins}/{n} ({100.0 * wins / n:.1f}%), "
-            f"mean length {mean_len:.0f} steps, {60.0 * n / elapsed:.0f} episodes/min "
+            f"{'expert':>16}: success {trial['successes']}/{n} ({100.0 * trial['success_rate']:.1f}%), "
+            f"mean length {trial['mean_length']:.0f} steps, {trial['episodes_per_min']:.0f} episodes/min "
             f"({obs} obs, seeds {args.seed}..{args.seed + n - 1})"
         )
 

@@ -1,8 +1,9 @@
 """Single-arm tasks (Can, Square, CloseBox): expert success and environment speed.
 
 For each task:
-- the scripted expert's success rate over N seeded episodes (state only, no rendering), with a
-  95% Wilson interval, mean episode length and episodes per minute;
+- the scripted expert's success rate over N seeded episodes (state only, no rendering, recorded
+  as `vita-bench demos` records them), with a 95% Wilson interval, mean episode length and
+  episodes per minute;
 - env steps per second without cameras and with the task's default camera (random actions);
 - with ``--robosuite-baseline``, the same two numbers for plain robosuite (its own camera
   observables, default render settings) on the same machine, for comparison.
@@ -15,7 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import time
 
@@ -25,48 +25,8 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 
 import vita_bench  # noqa: E402,F401
-from vita_bench.envs.registry import get_task, make_expert  # noqa: E402
-
-
-def wilson(k: int, n: int, z: float = 1.96) -> tuple[float, float]:
-    if n == 0:
-        return (0.0, 1.0)
-    p = k / n
-    den = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / den
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return (max(0.0, centre - half), min(1.0, centre + half))
-
-
-def expert_success(task: str, episodes: int, seed0: int = 0) -> dict:
-    env = gym.make(get_task(task).gym_id, render_pixels=False)
-    expert = make_expert(task, env, seed=seed0)
-    wins, lengths, failed = 0, [], []
-    t0 = time.perf_counter()
-    for ep in range(episodes):
-        obs, info = env.reset(seed=seed0 + ep)
-        expert.reset(obs, info)
-        steps, done = 0, False
-        while not done:
-            obs, _, term, trunc, info = env.step(expert.act(obs, info))
-            steps += 1
-            done = term or trunc
-        wins += bool(info["is_success"])
-        lengths.append(steps)
-        if not info["is_success"]:
-            failed.append(seed0 + ep)
-    dt = time.perf_counter() - t0
-    env.close()
-    lo, hi = wilson(wins, episodes)
-    return {
-        "episodes": episodes,
-        "successes": wins,
-        "success_rate": wins / episodes,
-        "wilson95": [round(lo, 3), round(hi, 3)],
-        "mean_length": float(np.mean(lengths)),
-        "episodes_per_min": episodes / dt * 60,
-        "failed_seeds": failed,
-    }
+from vita_bench.datasets.demos import expert_trial  # noqa: E402
+from vita_bench.envs.registry import get_task  # noqa: E402
 
 
 def _steps_per_s(env, steps: int, seed: int = 0) -> float:
@@ -134,6 +94,7 @@ def main() -> None:
     p.add_argument("--speed-steps", type=int, default=200, help="env steps per speed measurement")
     p.add_argument("--image-size", type=int, nargs=2, default=None, help="H W (default: the task's)")
     p.add_argument("--robosuite-baseline", action="store_true")
+    p.add_argument("--workers", type=int, default=1, help="expert processes (episodes/min is per run)")
     p.add_argument("--json", default=None, help="write the results here")
     args = p.parse_args()
 
@@ -141,7 +102,7 @@ def main() -> None:
     for task in args.tasks:
         r: dict = {}
         if args.episodes > 0:
-            r["expert"] = expert_success(task, args.episodes)
+            r["expert"] = expert_trial(task, args.episodes, workers=args.workers)
             e = r["expert"]
             print(
                 f"{task:9s} expert {e['successes']}/{e['episodes']} = {e['success_rate']:.0%} "

@@ -2,6 +2,7 @@ import numpy as np
 import pytest
 import torch
 
+from vita_bench.datasets.demos import expert_trial, generate_demos
 from vita_bench.datasets.normalization import Normalizer, compute_stats
 from vita_bench.datasets.sampler import WindowSampler
 from vita_bench.datasets.store import EpisodeStore
@@ -106,3 +107,18 @@ def test_diffusion_policy_pusht_replay_buffer_reads_as_a_store(tmp_path, pusht_s
     # The env's own keypoints are recovered from the block pose alone.
     np.testing.assert_allclose(loaded.data["environment_state"], ours.data["environment_state"], atol=1e-2)
     assert set(loaded.attrs["stats"]) == {"agent_pos", "environment_state", "action"}
+
+
+def test_demos_depend_on_episode_seeds_only_not_on_workers():
+    one, report = generate_demos("PushT", 3, seed=0, with_images=False, progress=False, workers=1)
+    two, _ = generate_demos("PushT", 3, seed=0, with_images=False, progress=False, workers=2)
+    later, _ = generate_demos("PushT", 2, seed=1, with_images=False, progress=False, workers=2)
+    assert report.kept == 3 and one.attrs["attempts"] == two.attrs["attempts"]
+    for key in ("action", "agent_pos", "environment_state"):
+        np.testing.assert_array_equal(one.data[key], two.data[key])
+    ends = one.episode_ends
+    np.testing.assert_array_equal(one.data["action"][ends[0]:], later.data["action"])  # seeds 1, 2
+
+    trial = expert_trial("PushT", 3, seed=0, workers=2)
+    assert trial["successes"] == 3 and trial["failed_seeds"] == [] and trial["wilson95"][1] == 1.0
+    assert trial["mean_length"] == pytest.approx(ends[-1] / 3)

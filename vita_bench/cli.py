@@ -14,6 +14,7 @@ DEFAULT_DATA = "data"
 DEFAULT_RUNS = "runs"
 DEFAULT_RESULTS = "results/results.csv"
 DEFAULT_LEADERBOARD = "results/leaderboard.csv"
+DEFAULT_DEMO_WORKERS = min(8, os.cpu_count() or 1)
 
 
 # -- helpers ---------------------------------------------------------------------------------
@@ -54,13 +55,9 @@ def load_or_make_demos(args, task: str, with_images: bool, say):
     from vita_bench.datasets.demos import default_store_path, generate_demos
     from vita_bench.datasets.store import EpisodeStore
 
-    if getattr(args, "demos_path", None):  # an explicit store must exist
-        store = EpisodeStore.load(args.demos_path)
-        if with_images and "img" not in store.data:
-            raise UsageError(f"{args.demos_path} has no images; image training needs demos made without --no-images")
-        return store
-    path = default_store_path(args.data, task)
-    if path.exists():
+    explicit = getattr(args, "demos_path", None)  # an explicit store must exist
+    path = Path(explicit) if explicit else default_store_path(args.data, task)
+    if explicit or path.exists():
         store = EpisodeStore.load(path)
         if with_images and "img" not in store.data:
             raise UsageError(f"{path} has no images; image training needs demos made without --no-images")
@@ -69,7 +66,8 @@ def load_or_make_demos(args, task: str, with_images: bool, say):
 
     n = getattr(args, "demo_episodes", None) or get_task(task).paper_demos
     say(f"no demonstrations at {path}: generating {n} scripted {task} episodes")
-    store, report = generate_demos(task, n, seed=0, with_images=with_images, progress=not args.quiet)
+    store, report = generate_demos(task, n, seed=0, with_images=with_images, progress=not args.quiet,
+                                   workers=args.demo_workers)
     say(report.summary())
     store.save(path)
     return store
@@ -113,7 +111,7 @@ def cmd_demos(args) -> int:
     spec = get_task(args.task)
     n = args.episodes or spec.paper_demos
     store, report = generate_demos(args.task, n, seed=args.seed, with_images=not args.no_images,
-                                   progress=not args.quiet)
+                                   progress=not args.quiet, workers=args.workers)
     path = store.save(Path(args.out) if args.out else default_store_path(args.data, args.task))
     print(report.summary())
     print(f"wrote {store.n_episodes} episodes, {store.n_steps} steps to {path}")
@@ -236,6 +234,8 @@ def _add_policy_args(p, with_train: bool = True) -> None:
     p.add_argument("--demos-path", default=None, help="an episode store to train on (default DATA/TASK/demos.zarr)")
     p.add_argument("--demo-episodes", type=positive_int, default=None,
                    help="demos to generate when none exist (default: the paper's count)")
+    p.add_argument("--demo-workers", type=positive_int, default=DEFAULT_DEMO_WORKERS,
+                   help=f"processes that generate them (default {DEFAULT_DEMO_WORKERS}: the CPUs, at most 8)")
     p.add_argument("--runs", default=DEFAULT_RUNS, help="root of run directories (default ./runs)")
     p.add_argument("--run-dir", default=None, help="run directory (default RUNS/TASK/NAME)")
     p.add_argument("--steps", type=positive_int, default=None, help="training steps (default: the task's budget)")
@@ -258,6 +258,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=positive_int, default=None, help="successful episodes (default: paper count)")
     p.add_argument("--seed", type=nonnegative_int, default=0, help="first episode seed (default 0)")
     p.add_argument("--no-images", action="store_true", help="skip camera images (state-only training)")
+    p.add_argument("--workers", type=positive_int, default=DEFAULT_DEMO_WORKERS,
+                   help=f"expert processes (default {DEFAULT_DEMO_WORKERS}: the CPUs, at most 8); "
+                        "the store does not depend on it")
     p.add_argument("--data", default=DEFAULT_DATA)
     p.add_argument("--out", default=None, help="store path (default DATA/TASK/demos.zarr)")
     p.add_argument("--quiet", action="store_true")

@@ -1,17 +1,25 @@
-"""Scripted demonstrations: roll out a task's expert, keep the successful episodes."""
+"""Scripted demonstrations: roll out a task's expert, keep the successful episodes.
+
+Episode ``k`` of a run from ``seed`` is ``reset(seed=seed + k)`` with the expert reseeded from
+the same number, so every episode is a function of its seed alone and the store is the same
+whether one process records it or several worker processes do.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import multiprocessing
 import time
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from vita_bench.progress import progress_bar
 
 from vita_bench.datasets.normalization import compute_stats
 from vita_bench.datasets.store import EpisodeStore
 from vita_bench.envs import get_task, make_env, make_expert
+from vita_bench.progress import progress_bar
 
 LOWDIM_KEYS = ("agent_pos", "environment_state", "action")
 
@@ -42,6 +50,7 @@ class DemoReport:
 def record_episode(env, expert, seed: int, camera: str | None, store_info_keys=()) -> tuple[dict, bool]:
     """One expert episode as per-step arrays, and whether it succeeded."""
     obs, info = env.reset(seed=seed)
+    expert.reseed(seed)
     expert.reset(obs, info)
     steps: dict[str, list] = {k: [] for k in LOWDIM_KEYS + tuple(store_info_keys)}
     if camera is not None:
@@ -64,6 +73,52 @@ def record_episode(env, expert, seed: int, camera: str | None, store_info_keys=(
     return episode, success
 
 
+class _Recorder:
+    """An environment and its expert that record episodes by seed."""
+
+    def __init__(self, task: str, with_images: bool):
+        spec = get_task(task)
+        self.camera = spec.camera if with_images else None
+        self.info_keys = spec.store_info_keys
+        self.env = make_env(task, render_pixels=with_images)
+        self.expert = make_expert(task, self.env)
+
+    def __call__(self, seed: int) -> tuple[dict, bool]:
+        return record_episode(self.env, self.expert, seed, self.camera, self.info_keys)
+
+
+_WORKER_RECORDER: _Recorder | None = None
+
+
+def _init_worker(task: str, with_images: bool) -> None:
+    global _WORKER_RECORDER
+    _WORKER_RECORDER = _Recorder(task, with_images)
+
+
+def _record_in_worker(seed: int) -> tuple[dict, bool]:
+    return _WORKER_RECORDER(seed)
+
+
+@contextlib.contextmanager
+def recorded_episodes(
+    task: str, seeds: Iterable[int], with_images: bool = True, workers: int = 1
+) -> Iterator[Iterator[tuple[dict, bool]]]:
+    """``(episode, success)`` for each seed, in seed order, from ``workers`` processes.
+
+    Leaving the context stops the workers, so a consumer may stop early.
+    """
+    if workers <= 1:
+        recorder = _Recorder(task, with_images)
+        try:
+            yield map(recorder, seeds)
+        finally:
+            recorder.env.close()
+    else:
+        # terminated on exit: episodes still in flight are not needed
+        with multiprocessing.Pool(workers, _init_worker, (task, with_images)) as pool:
+            yield pool.imap(_record_in_worker, seeds)
+
+
 def generate_demos(
     task: str,
     n_episodes: int,
@@ -71,29 +126,30 @@ def generate_demos(
     with_images: bool = True,
     max_attempts: int | None = None,
     progress: bool = True,
+    workers: int = 1,
 ) -> tuple[EpisodeStore, DemoReport]:
     """Run the expert on seeds ``seed, seed+1, ...`` until ``n_episodes`` succeed.
 
-    Gives up after ``max_attempts`` (default 2 * n_episodes + 10) episodes.
+    Gives up after ``max_attempts`` (default 2 * n_episodes + 10) episodes. ``workers`` > 1
+    records in that many processes; the store is the same as with one.
     """
     spec = get_task(task)
-    camera = spec.camera if with_images else None
-    env = make_env(task, render_pixels=with_images)
-    expert = make_expert(task, env, seed=seed)
     max_attempts = max_attempts or 2 * n_episodes + 10
     episodes, attempts, t0 = [], 0, time.perf_counter()
     bar = progress_bar(total=n_episodes, desc=f"demos {task}", unit="ep", disable=not progress)
+    seeds = range(seed, seed + max_attempts)
     try:
-        while len(episodes) < n_episodes and attempts < max_attempts:
-            episode, success = record_episode(env, expert, seed + attempts, camera, spec.store_info_keys)
-            attempts += 1
-            if success:
-                episodes.append(episode)
-                bar.update(1)
-            bar.set_postfix(success=f"{len(episodes) / attempts:.0%}")
+        with recorded_episodes(task, seeds, with_images, workers) as results:
+            for episode, success in results:
+                attempts += 1
+                if success:
+                    episodes.append(episode)
+                    bar.update(1)
+                bar.set_postfix(success=f"{len(episodes) / attempts:.0%}")
+                if len(episodes) == n_episodes:
+                    break
     finally:
         bar.close()
-        env.close()
     report = DemoReport(task, len(episodes), attempts, time.perf_counter() - t0)
     if not episodes:
         raise RuntimeError(f"the {task} expert succeeded in none of {attempts} episodes")
@@ -103,10 +159,38 @@ def generate_demos(
         seed=seed,
         expert_success_rate=report.expert_success_rate,
         attempts=attempts,
-        camera=camera,
+        camera=spec.camera if with_images else None,
         stats=compute_stats(store.data, LOWDIM_KEYS),
     )
     return store, report
+
+
+def expert_trial(task: str, episodes: int, seed: int = 0, with_images: bool = False, workers: int = 1) -> dict:
+    """The expert on seeds ``seed .. seed + episodes - 1``, the episodes demos are made of.
+
+    Returns successes, the success rate with its 95% Wilson interval, the mean episode length,
+    episodes per minute and the seeds that failed.
+    """
+    from vita_bench.evaluation.stats import wilson_interval
+
+    wins, lengths, failed, t0 = 0, [], [], time.perf_counter()
+    seeds = range(seed, seed + episodes)
+    with recorded_episodes(task, seeds, with_images, workers) as results:
+        for s, (episode, success) in zip(seeds, results):
+            wins += success
+            lengths.append(len(episode["action"]))
+            if not success:
+                failed.append(s)
+    seconds = time.perf_counter() - t0
+    return {
+        "episodes": episodes,
+        "successes": wins,
+        "success_rate": wins / max(episodes, 1),
+        "wilson95": [round(x, 3) for x in wilson_interval(wins, episodes)],
+        "mean_length": float(np.mean(lengths)) if lengths else 0.0,
+        "episodes_per_min": 60.0 * episodes / max(seconds, 1e-9),
+        "failed_seeds": failed,
+    }
 
 
 def default_store_path(data_root: str | Path, task: str) -> Path:

@@ -6,9 +6,8 @@ import importlib
 from typing import Any
 
 import gymnasium as gym
-import numpy as np
 
-from vita_bench.envs.expert import Expert
+from vita_bench.envs.expert import Expert, expert_rng
 from vita_bench.envs.spec import TaskSpec
 from vita_bench.errors import UsageError
 
@@ -47,7 +46,7 @@ def _load(entry_point: str):
 def make_expert(name: str, env: gym.Env, seed: int | None = None) -> Expert:
     """The scripted expert of a task, bound to ``env`` (wrapped or not)."""
     expert_cls = _load(get_task(name).expert_entry_point)
-    return expert_cls(env.unwrapped, np.random.default_rng(seed))
+    return expert_cls(env.unwrapped, expert_rng(seed))
 
 
 # Task families register themselves on import.
