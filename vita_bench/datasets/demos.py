@@ -8,9 +8,9 @@ whether one process records it or several worker processes do.
 from __future__ import annotations
 
 import contextlib
-import multiprocessing
 import time
 from collections.abc import Iterable, Iterator
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -114,9 +114,12 @@ def recorded_episodes(
         finally:
             recorder.env.close()
     else:
-        # terminated on exit: episodes still in flight are not needed
-        with multiprocessing.Pool(workers, _init_worker, (task, with_images)) as pool:
-            yield pool.imap(_record_in_worker, seeds)
+        # a worker that dies raises BrokenProcessPool here instead of hanging the run
+        with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(task, with_images)) as pool:
+            try:
+                yield pool.map(_record_in_worker, seeds)
+            finally:
+                pool.shutdown(cancel_futures=True)  # seeds not started yet are not needed
 
 
 def generate_demos(
