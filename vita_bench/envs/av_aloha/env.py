@@ -56,7 +56,8 @@ class AVAlohaEnv(CameraObservations, gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": DEFAULT_FPS}
     default_camera = "zed_cam_left"
-    # MuJoCo's default look, shadows included: they are depth cues for the active-vision camera
+    # the model itself turns shadows and multisampling off; the plain renderer keeps its grey
+    # skybox backdrop (fast rendering would draw it black, at no measurable gain here)
     fast_rendering = False
 
     TASK = ""
