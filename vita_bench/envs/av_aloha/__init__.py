@@ -46,57 +46,21 @@ _COMMON = dict(
     extra_metrics=("stage",),
 )
 
-CUBE_TRANSFER = register_task(
-    TaskSpec(
-        name="CubeTransfer",
-        env_entry_point="vita_bench.envs.av_aloha.env:CubeTransferEnv",
-        expert_entry_point="vita_bench.envs.av_aloha.expert:CubeTransferExpert",
-        env_state_dim=7,
-        paper_demos=200,
-        **_COMMON,
+# name, environment-state size (7 per free object), the paper's demo count
+for _name, _env_state_dim, _paper_demos in (
+    ("CubeTransfer", 7, 200),
+    ("ThreadNeedle", 14, 200),
+    ("SlotInsertion", 14, 100),
+    ("HookPackage", 14, 100),
+    ("PourTestTube", 21, 100),
+):
+    register_task(
+        TaskSpec(
+            name=_name,
+            env_entry_point=f"vita_bench.envs.av_aloha.env:{_name}Env",
+            expert_entry_point=f"vita_bench.envs.av_aloha.expert:{_name}Expert",
+            env_state_dim=_env_state_dim,
+            paper_demos=_paper_demos,
+            **_COMMON,
+        )
     )
-)
-
-THREAD_NEEDLE = register_task(
-    TaskSpec(
-        name="ThreadNeedle",
-        env_entry_point="vita_bench.envs.av_aloha.env:ThreadNeedleEnv",
-        expert_entry_point="vita_bench.envs.av_aloha.expert:ThreadNeedleExpert",
-        env_state_dim=14,
-        paper_demos=200,
-        **_COMMON,
-    )
-)
-
-SLOT_INSERTION = register_task(
-    TaskSpec(
-        name="SlotInsertion",
-        env_entry_point="vita_bench.envs.av_aloha.env:SlotInsertionEnv",
-        expert_entry_point="vita_bench.envs.av_aloha.expert:SlotInsertionExpert",
-        env_state_dim=14,
-        paper_demos=100,
-        **_COMMON,
-    )
-)
-
-HOOK_PACKAGE = register_task(
-    TaskSpec(
-        name="HookPackage",
-        env_entry_point="vita_bench.envs.av_aloha.env:HookPackageEnv",
-        expert_entry_point="vita_bench.envs.av_aloha.expert:HookPackageExpert",
-        env_state_dim=14,
-        paper_demos=100,
-        **_COMMON,
-    )
-)
-
-POUR_TEST_TUBE = register_task(
-    TaskSpec(
-        name="PourTestTube",
-        env_entry_point="vita_bench.envs.av_aloha.env:PourTestTubeEnv",
-        expert_entry_point="vita_bench.envs.av_aloha.expert:PourTestTubeExpert",
-        env_state_dim=21,
-        paper_demos=100,
-        **_COMMON,
-    )
-)
