@@ -8,6 +8,7 @@ whether one process records it or several worker processes do.
 from __future__ import annotations
 
 import contextlib
+import multiprocessing
 import time
 from collections.abc import Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
@@ -19,6 +20,7 @@ import numpy as np
 from vita_bench.datasets.normalization import compute_stats
 from vita_bench.datasets.store import EpisodeStore
 from vita_bench.envs import get_task, make_env, make_expert
+from vita_bench.envs.processes import worker_start_method
 from vita_bench.progress import progress_bar
 
 LOWDIM_KEYS = ("agent_pos", "environment_state", "action")
@@ -115,7 +117,9 @@ def recorded_episodes(
             recorder.env.close()
     else:
         # a worker that dies raises BrokenProcessPool here instead of hanging the run
-        with ProcessPoolExecutor(workers, initializer=_init_worker, initargs=(task, with_images)) as pool:
+        with ProcessPoolExecutor(
+            workers, multiprocessing.get_context(worker_start_method()), initializer=_init_worker, initargs=(task, with_images)
+        ) as pool:
             try:
                 yield pool.map(_record_in_worker, seeds)
             finally:

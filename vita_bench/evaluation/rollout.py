@@ -18,6 +18,7 @@ from vita_bench.progress import progress_bar
 
 from vita_bench.datasets.observation import policy_observation
 from vita_bench.envs import get_task, make_env
+from vita_bench.envs.processes import worker_start_method
 from vita_bench.errors import UsageError
 
 
@@ -47,7 +48,7 @@ def _index(obs, rows):
 def make_vector_env(task: str, num_envs: int, render_pixels: bool, vectorization: str) -> gym.vector.VectorEnv:
     fns = [partial(make_env, task, render_pixels=render_pixels) for _ in range(num_envs)]
     if vectorization == "async" and num_envs > 1:
-        return AsyncVectorEnv(fns, autoreset_mode=AutoresetMode.DISABLED)
+        return AsyncVectorEnv(fns, autoreset_mode=AutoresetMode.DISABLED, context=worker_start_method())
     if vectorization in ("sync", "async"):
         return SyncVectorEnv(fns, autoreset_mode=AutoresetMode.DISABLED)
     raise UsageError(f"unknown vectorization {vectorization!r}; valid: async, sync")
