@@ -16,6 +16,7 @@ import gymnasium as gym  # noqa: E402
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 import vita_bench  # noqa: E402,F401
+from vita_bench.datasets.demos import record_episode  # noqa: E402
 from vita_bench.envs.closebox.env import SUCCESS_ANGLE, CloseBoxEnv  # noqa: E402
 from vita_bench.envs.registry import get_task, make_expert  # noqa: E402
 
@@ -108,20 +109,16 @@ def test_absolute_joint_targets(env):
 
 
 def test_expert_closes_the_box():
-    e = gym.make(get_task("CloseBox").gym_id, render_pixels=False)
+    # through the demo recorder, so the expert is reseeded per episode as in `vita-bench demos`
+    env = gym.make(get_task("CloseBox").gym_id, render_pixels=False)
     try:
-        expert = make_expert("CloseBox", e, seed=0)
-        for ep in range(3):
-            obs, info = e.reset(seed=200 + ep)
-            expert.reset(obs, info)
-            terminated = truncated = False
-            while not (terminated or truncated):
-                action = expert.act(obs, info)
-                assert e.action_space.contains(action)
-                obs, _, terminated, truncated, info = e.step(action)
-            assert info["is_success"], f"episode {ep} failed"
+        expert = make_expert("CloseBox", env)
+        for seed in (200, 201, 202):
+            episode, success = record_episode(env, expert, seed, camera=None)
+            assert success, f"seed {seed} failed"
+            assert all(env.action_space.contains(a) for a in episode["action"])
     finally:
-        e.close()
+        env.close()
 
 
 def test_image_is_upright():

@@ -19,6 +19,7 @@ import gymnasium as gym  # noqa: E402
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 import vita_bench  # noqa: E402,F401
+from vita_bench.datasets.demos import record_episode  # noqa: E402
 from vita_bench.envs.registry import get_task, make_expert  # noqa: E402
 from vita_bench.envs.robomimic.env import AGENT_POS_DIM, CanEnv, SquareEnv  # noqa: E402
 
@@ -168,17 +169,13 @@ def test_image_is_upright():
 
 @pytest.mark.parametrize("name,episodes", [("Can", 2), ("Square", 2)])
 def test_expert_solves_seeded_episodes(name, episodes):
+    # through the demo recorder, so the expert is reseeded per episode as in `vita-bench demos`
     env = gym.make(get_task(name).gym_id, render_pixels=False)
     try:
-        expert = make_expert(name, env, seed=0)
-        for ep in range(episodes):
-            obs, info = env.reset(seed=100 + ep)
-            expert.reset(obs, info)
-            terminated = truncated = False
-            while not (terminated or truncated):
-                action = expert.act(obs, info)
-                assert env.action_space.contains(action)
-                obs, _, terminated, truncated, info = env.step(action)
-            assert info["is_success"], f"{name} episode {ep} failed"
+        expert = make_expert(name, env)
+        for seed in range(100, 100 + episodes):
+            episode, success = record_episode(env, expert, seed, camera=None)
+            assert success, f"{name} seed {seed} failed"
+            assert all(env.action_space.contains(a) for a in episode["action"])
     finally:
         env.close()
