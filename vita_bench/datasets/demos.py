@@ -117,9 +117,8 @@ def recorded_episodes(
             recorder.env.close()
     else:
         # a worker that dies raises BrokenProcessPool here instead of hanging the run
-        with ProcessPoolExecutor(
-            workers, multiprocessing.get_context(worker_start_method()), initializer=_init_worker, initargs=(task, with_images)
-        ) as pool:
+        context = multiprocessing.get_context(worker_start_method())
+        with ProcessPoolExecutor(workers, context, initializer=_init_worker, initargs=(task, with_images)) as pool:
             try:
                 yield pool.map(_record_in_worker, seeds)
             finally:
