@@ -4,7 +4,8 @@ State and action are 21-D: ``[0:6]`` left arm joints, ``[6]`` left gripper (norm
 ``[7:13]`` right arm joints, ``[13]`` right gripper, ``[14:21]`` camera-arm joints.  Actions are
 absolute joint-position targets.  One environment step at the default 25/3 Hz spans three 25 Hz
 control ticks over which the target is linearly interpolated from the previous one; each tick is
-20 physics steps of 2 ms.
+20 physics steps of 2 ms.  A NaN/inf or wrongly shaped action (or ``set_state`` input) raises
+``ValueError`` (:mod:`vita_bench.envs.validation`); nothing is reshaped.
 """
 
 from __future__ import annotations
@@ -30,6 +31,10 @@ from vita_bench.envs.av_aloha.rules import (
     thread_needle_stage,
 )
 from vita_bench.envs.cameras import CameraObservations
+from vita_bench.envs.mujoco_log import route_mujoco_warnings
+from vita_bench.envs.validation import check_action, check_vector
+
+route_mujoco_warnings()  # MuJoCo warnings -> warnings.warn, never MUJOCO_LOG.TXT in the cwd
 
 CONTROL_DT = 0.04
 PHYSICS_DT = 0.002
@@ -148,6 +153,7 @@ class AVAlohaEnv(CameraObservations, gym.Env):
 
     def place_body(self, joint: str, x: float, y: float, z: float = 0.0) -> None:
         """Put the free body of ``joint`` at (x, y, z), upright (identity orientation)."""
+        check_vector((x, y, z), 3, f"{joint} position", self.TASK)
         a = self.model.joint(joint).qposadr[0]
         self.data.qpos[a : a + 7] = [x, y, z, 1, 0, 0, 0]
 
@@ -182,6 +188,10 @@ class AVAlohaEnv(CameraObservations, gym.Env):
 
     def set_state(self, state: np.ndarray, env_state: np.ndarray | None = None) -> None:
         """Write a 21-D joint state (and object qpos) into the simulation and run forward."""
+        # dtype=None: the arithmetic below stays in the caller's precision, as before
+        state = check_vector(state, 21, "state", self.TASK, dtype=None)
+        if env_state is not None:
+            env_state = check_vector(env_state, len(self._obj_qadr), "env_state", self.TASK, dtype=None)
         q = self.data.qpos
         lo, hi = mdl.GRIPPER_CTRL
         for s, sl, g in (("left", slice(0, 6), 6), ("right", slice(7, 13), 13)):
@@ -244,7 +254,8 @@ class AVAlohaEnv(CameraObservations, gym.Env):
         return self._get_obs(), self._info()
 
     def step(self, action):
-        a = np.clip(np.asarray(action, dtype=np.float64).reshape(21), self._act_lo, self._act_hi)
+        action = check_action(action, self.action_space, self.TASK, dtype=np.float64)
+        a = np.clip(action, self._act_lo, self._act_hi)
         m, d = self.model, self.data
         prev = self._prev_action
         for k in range(1, self.n_ctrl + 1):

@@ -17,6 +17,7 @@ edge nearest the robot and starts open. A blue flap runs along the lid's free ed
   lid open at an angle in [1.2, 1.9] rad (69-109 deg); arm at a home pose with 0.02 rad noise.
 - Success (``info["is_success"]``): lid angle below :data:`SUCCESS_ANGLE` (0.08 rad, 4.6 deg). The
   episode terminates on success; the step limit is 200 (10 s), applied by ``TimeLimit``.
+- A NaN/inf or wrongly shaped action, or a non-finite ``set_lid_angle``, raises ``ValueError``.
 """
 
 from __future__ import annotations
@@ -30,6 +31,10 @@ from gymnasium import spaces
 
 from vita_bench.envs.closebox.scene import ARM_JOINTS, FINGER_JOINTS, build_model
 from vita_bench.envs.cameras import CameraObservations
+from vita_bench.envs.mujoco_log import route_mujoco_warnings
+from vita_bench.envs.validation import check_action, check_scalar
+
+route_mujoco_warnings()  # MuJoCo warnings -> warnings.warn, never MUJOCO_LOG.TXT in the cwd
 
 FPS = 20
 PHYSICS_DT = 0.002
@@ -86,7 +91,7 @@ class CloseBoxEnv(CameraObservations, gym.Env):
 
     def set_lid_angle(self, angle: float) -> None:
         """Set the lid's hinge angle (radians, 0 = closed) and recompute the kinematics."""
-        self.data.qpos[self._lid_qadr] = angle
+        self.data.qpos[self._lid_qadr] = check_scalar(angle, "lid angle", "CloseBox")
         self.data.qvel[:] = 0.0
         mujoco.mj_forward(self.model, self.data)
 
@@ -126,7 +131,8 @@ class CloseBoxEnv(CameraObservations, gym.Env):
         return self._obs(), {"is_success": self.check_success()}
 
     def step(self, action):
-        action = np.clip(np.asarray(action, dtype=np.float64), self.action_space.low, self.action_space.high)
+        action = check_action(action, self.action_space, "CloseBox", dtype=np.float64)
+        action = np.clip(action, self.action_space.low, self.action_space.high)
         self.data.ctrl[:9] = action
         mujoco.mj_step(self.model, self.data, nstep=N_SUBSTEPS)
         success = self.check_success()

@@ -28,6 +28,7 @@ from vita_bench.envs.pusht.geometry import (
     to_world,
 )
 from vita_bench.envs.pusht.render import SceneDrawer
+from vita_bench.envs.validation import check_action, check_vector
 
 SIM_DT = 0.01
 CONTROL_HZ = 10
@@ -70,7 +71,8 @@ class PushTEnv(gym.Env):
     vertices, and (unless ``render_pixels=False``) ``pixels["top"]``, a top-down image.
     Action: the agent's target position in workspace pixels. ``info["state"]`` is
     ``[agent_x, agent_y, block_x, block_y, block_angle mod 2 pi]``, accepted back by
-    ``reset(options={"reset_to_state": state})``.
+    ``reset(options={"reset_to_state": state})``. A NaN/inf or wrongly shaped action or
+    ``reset_to_state`` raises ``ValueError`` (:mod:`vita_bench.envs.validation`).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": CONTROL_HZ}
@@ -190,7 +192,7 @@ class PushTEnv(gym.Env):
         super().reset(seed=seed)
         state = None if options is None else options.get("reset_to_state")
         if state is not None:
-            self._set_state(np.asarray(state, dtype=np.float64))
+            self._set_state(check_vector(state, 5, "reset_to_state", "PushT"))
         else:
             self._set_state(self._sample_start())
         self._last_action = None
@@ -217,7 +219,8 @@ class PushTEnv(gym.Env):
         return self.coverage(keypoints) <= SUCCESS_THRESHOLD
 
     def step(self, action):
-        target = np.clip(np.asarray(action, dtype=np.float64), 0.0, WORKSPACE)
+        action = check_action(action, self.action_space, "PushT", dtype=np.float64)
+        target = np.clip(action, 0.0, WORKSPACE)
         self._last_action = target
         tx, ty = float(target[0]), float(target[1])
         agent, space = self._agent, self._space

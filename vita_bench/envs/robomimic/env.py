@@ -30,6 +30,9 @@ image is upright (robosuite's own images are upside down under its default OpenG
 its peg, with the gripper moved away). The episode terminates on success; the step limit (Can
 200, Square 400: the values of the VITA reference configs) is applied by Gymnasium's
 ``TimeLimit``.
+
+A NaN/inf or wrongly shaped action raises ``ValueError`` before robosuite sees it
+(:mod:`vita_bench.envs.validation`); valid actions are clipped to [-1, 1] as before.
 """
 
 from __future__ import annotations
@@ -41,7 +44,11 @@ import numpy as np
 from gymnasium import spaces
 
 from vita_bench.envs.cameras import CameraObservations
+from vita_bench.envs.mujoco_log import route_mujoco_warnings
 from vita_bench.envs.robomimic._robosuite import import_robosuite
+from vita_bench.envs.validation import check_action
+
+route_mujoco_warnings()  # MuJoCo warnings -> warnings.warn, never MUJOCO_LOG.TXT in the cwd
 
 AGENT_POS_KEYS: tuple[str, ...] = (
     "robot0_joint_pos",
@@ -68,6 +75,8 @@ class RobosuiteEnv(CameraObservations, gym.Env):
 
     robosuite_env_name: str = ""
     object_name: str = ""
+    task_name: str = ""
+    """The vita-bench task name (for error messages)."""
 
     def __init__(
         self,
@@ -160,7 +169,8 @@ class RobosuiteEnv(CameraObservations, gym.Env):
         return self._obs(raw), {"is_success": self.check_success()}
 
     def step(self, action):
-        action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        action = check_action(action, self.action_space, self.task_name, dtype=np.float64)
+        action = np.clip(action, -1.0, 1.0)
         raw, reward, _, _ = self._env.step(action)
         success = self.check_success()
         return self._obs(raw), float(reward), success, False, {"is_success": success}
@@ -177,6 +187,7 @@ class CanEnv(RobosuiteEnv):
 
     robosuite_env_name = "PickPlaceCan"
     object_name = "Can"
+    task_name = "Can"
 
 
 class SquareEnv(RobosuiteEnv):
@@ -184,3 +195,4 @@ class SquareEnv(RobosuiteEnv):
 
     robosuite_env_name = "NutAssemblySquare"
     object_name = "SquareNut"
+    task_name = "Square"
