@@ -15,17 +15,18 @@ vita-bench                  from Diffusion Policy
 ==========================  =================================================================
 
 The block pose means the same in both (the body origin and angle), so states transfer unchanged.
+DP's buffer has no normalization statistics; :meth:`EpisodeStore.load` computes them (after it
+has validated the converted arrays).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from vita_bench.datasets.normalization import compute_stats
-
 
 def is_diffusion_policy_pusht(data: dict) -> bool:
-    return "agent_pos" not in data and {"state", "action"} <= set(data) and data["state"].shape[-1] == 5
+    return ("agent_pos" not in data and {"state", "action"} <= set(data) and np.ndim(data["state"]) == 2
+            and data["state"].shape[-1] == 5)
 
 
 def block_vertices(poses: np.ndarray) -> np.ndarray:
@@ -49,6 +50,5 @@ def from_diffusion_policy_pusht(data: dict, attrs: dict) -> tuple[dict, dict]:
     }
     if "img" in data:
         out["img"] = np.clip(np.rint(data["img"]), 0, 255).astype(np.uint8)
-    attrs = {**attrs, "task": "PushT", "source": "diffusion_policy"}
-    attrs.setdefault("stats", compute_stats(out, ("agent_pos", "environment_state", "action")))
-    return out, attrs
+    # Normalization stats are left to EpisodeStore.load, which computes them after validating the data.
+    return out, {**attrs, "task": "PushT", "source": "diffusion_policy"}

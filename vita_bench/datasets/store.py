@@ -16,17 +16,27 @@ Group attributes hold the task name, the expert's success rate and the normaliza
 
 from __future__ import annotations
 
+import hashlib
 import json
-import os
-import shutil
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import zarr
 
 from vita_bench.errors import UsageError
+
+if TYPE_CHECKING:
+    from vita_bench.envs.spec import TaskSpec
+
+LOWDIM_KEYS = ("agent_pos", "environment_state", "action")
+"""The low-dimensional keys every store holds; normalization statistics cover exactly these."""
+REQUIRED_KEYS = ("action", "agent_pos", "environment_state")
+STATS_FIELDS = ("mean", "std", "min", "max")
+_DIM_NAMES = {"action": "action dim", "agent_pos": "state dim", "environment_state": "env state dim"}
+_FINITE_ROWS = 4096
+"""Rows checked for non-finite values at a time (bounds the temporary mask of a large image array)."""
 
 
 @dataclass
@@ -36,6 +46,8 @@ class EpisodeStore:
     data: dict[str, np.ndarray]
     episode_ends: np.ndarray
     attrs: dict = field(default_factory=dict)
+    path: Path | None = field(default=None, repr=False, compare=False)
+    """Where :meth:`load` read it from (used in messages); ``None`` for a store built in memory."""
 
     @property
     def n_episodes(self) -> int:
@@ -54,7 +66,7 @@ class EpisodeStore:
         return {k: v[start:end] for k, v in self.data.items()}
 
     @classmethod
-    def from_episodes(cls, episodes: list[dict[str, np.ndarray]], attrs: dict | None = None) -> "EpisodeStore":
+    def from_episodes(cls, episodes: list[dict[str, np.ndarray]], attrs: dict | None = None) -> EpisodeStore:
         if not episodes:
             raise ValueError("an episode store needs at least one episode")
         keys = episodes[0].keys()
@@ -63,49 +75,217 @@ class EpisodeStore:
         return cls(data=data, episode_ends=ends, attrs=dict(attrs or {}))
 
     def save(self, path: str | Path) -> Path:
-        """Write atomically: a temporary directory beside ``path`` replaces it in one rename."""
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", dir=path.parent))
-        try:
+        """Write atomically: a temporary directory beside ``path`` replaces it (see :mod:`vita_bench.fileio`)."""
+        from vita_bench.fileio import atomic_write_dir
+
+        def write(tmp: Path) -> None:
             root = zarr.open_group(str(tmp), mode="w")
             data = root.create_group("data")
             for key, value in self.data.items():
-                chunks = (min(len(value), 1024 if value.ndim <= 2 else 64),) + value.shape[1:]
+                chunks = (max(1, min(len(value), 1024 if value.ndim <= 2 else 64)),) + value.shape[1:]
                 data.array(key, value, chunks=chunks)
             root.create_group("meta").array("episode_ends", self.episode_ends)
             root.attrs.put(json.loads(json.dumps(self.attrs, default=_json_default)))
-            old = None
-            if path.exists():
-                old = Path(tempfile.mkdtemp(prefix=f".{path.name}.old.", dir=path.parent))
-                os.replace(path, old / "store")
-            os.replace(tmp, path)
-            if old is not None:
-                shutil.rmtree(old, ignore_errors=True)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
-        return path
+
+        return atomic_write_dir(path, write)
 
     @classmethod
-    def load(cls, path: str | Path) -> "EpisodeStore":
+    def load(cls, path: str | Path) -> EpisodeStore:
+        """Read and fully validate a store; any defect is one :class:`UsageError` line naming it.
+
+        A Diffusion Policy PushT replay buffer is converted to vita-bench's keys; a store without
+        normalization statistics (made by hand) gets them computed over :data:`LOWDIM_KEYS`.
+        """
         path = Path(path)
         if not path.exists():
             raise UsageError(f"episode store {path} does not exist; make one with `vita-bench demos --task <T>`")
-        try:
-            root = zarr.open_group(str(path), mode="r")
-            data = {key: np.asarray(arr[:]) for key, arr in root["data"].arrays()}
-            ends = np.asarray(root["meta"]["episode_ends"][:], dtype=np.int64)
-            attrs = dict(root.attrs)
-        except (KeyError, ValueError, OSError, TypeError) as exc:  # zarr's own errors are ValueErrors
-            raise UsageError(f"episode store {path} is unreadable ({type(exc).__name__}: {exc})") from exc
+        data, raw_ends, attrs = _read(path)
+        _check_finite(path, data, raw_ends)
         from vita_bench.datasets.diffusion_policy import from_diffusion_policy_pusht, is_diffusion_policy_pusht
 
         if is_diffusion_policy_pusht(data):
             data, attrs = from_diffusion_policy_pusht(data, attrs)
-        if "action" not in data or len(ends) == 0 or ends[-1] != len(data["action"]):
-            raise UsageError(f"episode store {path} is corrupt: needs data/action and meta/episode_ends that match")
-        return cls(data=data, episode_ends=ends, attrs=attrs)
+        ends = _check_layout(path, data, raw_ends)
+        if "stats" in attrs:
+            _check_stats(path, attrs["stats"], data)
+        else:
+            from vita_bench.datasets.normalization import compute_stats
+
+            attrs["stats"] = compute_stats(data, LOWDIM_KEYS)
+        return cls(data=data, episode_ends=ends, attrs=attrs, path=path)
+
+    def check_fits(self, task_spec: TaskSpec, with_images: bool, path: str | Path | None = None) -> None:
+        """Raise :class:`UsageError` unless these demonstrations can train a policy for ``task_spec``.
+
+        They must be of that task (when the store says which), have its action, state and
+        environment-state widths, and, ``with_images``, hold ``img`` at the task's image size.
+        """
+        where = f"episode store {path or self.path or '(in memory)'}"
+        task = task_spec.name
+        stored_task = self.attrs.get("task")
+        wanted = {"action": task_spec.action_dim, "agent_pos": task_spec.state_dim,
+                  "environment_state": task_spec.env_state_dim}
+        have = {key: _width(self.data[key]) for key in wanted if key in self.data}
+        wrong = [key for key in wanted if key in have and have[key] != wanted[key]]
+        missing = [key for key in wanted if key not in have]
+        if missing:
+            raise UsageError(f"{where} has no {', '.join('data/' + k for k in missing)}; task {task} needs "
+                             + ", ".join(f"{_DIM_NAMES[k]} {wanted[k]}" for k in wanted))
+        held = f"holds task {stored_task!r} demonstrations" if stored_task else "holds demonstrations"
+        if wrong or (stored_task is not None and stored_task != task):
+            if wrong:
+                got = ", ".join(f"{_DIM_NAMES[k]} {have[k]}" for k in wrong)
+                need = ", ".join(f"{_DIM_NAMES[k]} {wanted[k]}" for k in wrong)
+                raise UsageError(f"{where} {held} ({got}); task {task} needs {need}")
+            raise UsageError(f"{where} {held}; task {task} needs its own, made with `vita-bench demos --task {task}`")
+        if with_images:
+            if "img" not in self.data:
+                raise UsageError(f"{where} has no images (data/img); image training on task {task} needs demos "
+                                 "made without --no-images")
+            h, w = self.data["img"].shape[1:3]
+            th, tw = task_spec.image_size
+            if (h, w) != (th, tw):
+                raise UsageError(f"{where} holds {h}x{w} images; task {task} needs {th}x{tw} "
+                                 f"(camera {task_spec.camera!r})")
+
+    def fingerprint(self) -> str:
+        """16 hex digits identifying the episodes: sha256 over ``episode_ends`` and the low-dimensional arrays.
+
+        Images are left out (they are large); values are hashed as little-endian float64 with
+        their shapes, so the same numbers give the same fingerprint whatever dtype stores them.
+        """
+        h = hashlib.sha256()
+        ends = np.ascontiguousarray(self.episode_ends, dtype="<i8")
+        h.update(b"episode_ends" + repr(ends.shape).encode() + ends.tobytes())
+        for key in LOWDIM_KEYS:
+            if key not in self.data:
+                h.update(f"{key}:absent".encode())
+                continue
+            arr = np.ascontiguousarray(self.data[key], dtype="<f8")
+            h.update(f"{key}{arr.shape}".encode())
+            h.update(arr.tobytes())
+        return h.hexdigest()[:16]
+
+
+# -- reading and validation ------------------------------------------------------------------------
+def _read(path: Path) -> tuple[dict[str, np.ndarray], np.ndarray, dict]:
+    where = f"episode store {path}"
+    try:
+        root = zarr.open_group(str(path), mode="r")
+        attrs = dict(root.attrs)
+    except Exception as exc:  # zarr raises ValueError, KeyError, JSON and OS errors for a broken group
+        raise UsageError(f"{where} is unreadable ({type(exc).__name__}: {_one_line(exc)})") from exc
+    if "data" not in root or not isinstance(root["data"], zarr.hierarchy.Group):
+        raise UsageError(f"{where} is corrupt: it has no data/ group (keys: {', '.join(sorted(root)) or 'none'})")
+    if ("meta" not in root or not isinstance(root["meta"], zarr.hierarchy.Group)
+            or "episode_ends" not in root["meta"]):
+        raise UsageError(f"{where} is corrupt: it has no meta/episode_ends")
+    data = {}
+    try:
+        names = list(root["data"].array_keys())
+    except Exception as exc:
+        raise UsageError(f"{where} is unreadable ({type(exc).__name__}: {_one_line(exc)})") from exc
+    for name in [*names, None]:
+        label = "meta/episode_ends" if name is None else f"data/{name}"
+        try:
+            arr = root["meta"]["episode_ends"] if name is None else root["data"][name]
+            value = np.asarray(arr[:])
+        except Exception as exc:  # a corrupt chunk fails in the codec: RuntimeError, ValueError, ...
+            raise UsageError(f"{where} is corrupt: {label} cannot be decoded ({type(exc).__name__}: "
+                             f"{_one_line(exc)}); regenerate it with `vita-bench demos`") from exc
+        if name is None:
+            return data, value, attrs
+        data[name] = value
+    raise AssertionError("unreachable")
+
+
+def _check_finite(path: Path, data: dict[str, np.ndarray], ends: np.ndarray) -> None:
+    for key, value in data.items():
+        if not np.issubdtype(value.dtype, np.floating) or value.ndim == 0 or value.size == 0:
+            continue
+        rows = value.reshape(len(value), -1)
+        for start in range(0, len(rows), _FINITE_ROWS):
+            bad = ~np.isfinite(rows[start:start + _FINITE_ROWS]).all(1)
+            if bad.any():
+                index = start + int(np.argmax(bad))
+                what = rows[index][~np.isfinite(rows[index])][0]
+                episode = ""
+                if ends.ndim == 1 and np.issubdtype(ends.dtype, np.integer):
+                    episode = f", episode {int(np.searchsorted(ends, index, side='right'))}"
+                raise UsageError(f"episode store {path} is corrupt: data/{key} has a non-finite value ({what}) "
+                                 f"at index {index}{episode}; every value must be finite")
+
+
+def _check_layout(path: Path, data: dict[str, np.ndarray], raw_ends: np.ndarray) -> np.ndarray:
+    where = f"episode store {path} is corrupt:"
+    missing = [key for key in REQUIRED_KEYS if key not in data]
+    if missing:
+        raise UsageError(f"{where} it has no {', '.join('data/' + k for k in missing)} (it has: "
+                         f"{', '.join(sorted(data)) or 'nothing'}); required keys: {', '.join(REQUIRED_KEYS)}")
+    n = len(data["action"]) if data["action"].ndim else 0
+    for key in LOWDIM_KEYS:
+        value = data[key]
+        if value.ndim != 2 or value.shape[1] < 1:
+            raise UsageError(f"{where} data/{key} has shape {value.shape}; expected (N, D) with D >= 1")
+        if not np.issubdtype(value.dtype, np.number) or np.issubdtype(value.dtype, np.complexfloating):
+            raise UsageError(f"{where} data/{key} has dtype {value.dtype}; expected real numbers (float32)")
+    for key, value in data.items():
+        length = len(value) if value.ndim else None
+        if length != n:
+            raise UsageError(f"{where} data/{key} has {length} steps but data/action has {n}; every data/ array "
+                             "needs one row per step")
+    if "img" in data:
+        img = data["img"]
+        if img.dtype != np.uint8 or img.ndim != 4 or img.shape[-1] != 3:
+            raise UsageError(f"{where} data/img is {img.dtype} {img.shape}; expected uint8 (N, H, W, 3)")
+    if raw_ends.ndim != 1 or not np.issubdtype(raw_ends.dtype, np.integer):
+        raise UsageError(f"{where} meta/episode_ends is {raw_ends.dtype} {raw_ends.shape}; expected a 1-D integer "
+                         "array of episode end indices")
+    ends = raw_ends.astype(np.int64)
+    if len(ends) == 0:
+        raise UsageError(f"{where} meta/episode_ends is empty; a store holds at least one episode")
+    if ends[0] <= 0:
+        raise UsageError(f"{where} meta/episode_ends starts at {ends[0]}; the first episode must end after step 0")
+    steps = np.diff(ends)
+    if (steps <= 0).any():
+        i = int(np.argmax(steps <= 0)) + 1
+        raise UsageError(f"{where} meta/episode_ends is not strictly increasing (entry {i} is {ends[i]} after "
+                         f"{ends[i - 1]})")
+    if ends[-1] != n:
+        raise UsageError(f"{where} meta/episode_ends ends at {ends[-1]} but data/action has {n} steps; the last "
+                         "episode must end at the last step")
+    return ends
+
+
+def _check_stats(path: Path, stats, data: dict[str, np.ndarray]) -> None:
+    where = f"episode store {path} has malformed normalization stats:"
+    if not isinstance(stats, dict):
+        raise UsageError(f"{where} attrs['stats'] is {type(stats).__name__}; expected a dict with keys "
+                         f"{', '.join(LOWDIM_KEYS)}")
+    for key in LOWDIM_KEYS:
+        if key not in stats:
+            raise UsageError(f"{where} no entry for {key!r} (it has: {', '.join(map(str, stats)) or 'nothing'}); "
+                             f"needed: {', '.join(LOWDIM_KEYS)}; delete attrs['stats'] to have them recomputed")
+        entry = stats[key]
+        if not isinstance(entry, dict) or any(f not in entry for f in STATS_FIELDS):
+            raise UsageError(f"{where} stats[{key!r}] needs fields {', '.join(STATS_FIELDS)}")
+        width = _width(data[key])
+        for f in STATS_FIELDS:
+            try:
+                values = np.asarray(entry[f], dtype=np.float64)
+            except (TypeError, ValueError):
+                values = None
+            if values is None or values.shape != (width,) or not np.isfinite(values).all():
+                raise UsageError(f"{where} stats[{key!r}][{f!r}] must be {width} finite numbers (the width of "
+                                 f"data/{key}), got {_one_line(repr(entry[f]))[:80]}")
+
+
+def _width(value: np.ndarray) -> int:
+    return int(np.prod(value.shape[1:])) if value.ndim >= 1 else 0
+
+
+def _one_line(exc) -> str:
+    return " ".join(str(exc).split())
 
 
 def _json_default(value):
