@@ -43,6 +43,13 @@ def random_walk_store(n_episodes: int = 3, steps: int = 30, seed: int = 0) -> Ep
     return store
 
 
+@pytest.fixture
+def workdir(tmp_path, monkeypatch):
+    """A fresh working directory: commands write data/, runs/ and results/ here."""
+    monkeypatch.chdir(tmp_path)
+    return tmp_path
+
+
 @pytest.fixture(scope="session")
 def pusht_store_path(tmp_path_factory):
     path = tmp_path_factory.mktemp("demos") / "demos.zarr"

@@ -2,13 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import torch
 
 from vita_bench.cli import main
-from vita_bench.datasets.store import EpisodeStore
+from vita_bench.pipeline import plan_run
 from vita_bench.policies.base import PolicySpec
 from vita_bench.policies.runner import PolicyRunner, build_runner
-from vita_bench.training.checkpoint import config_to_dict, load_checkpoint, runner_from_checkpoint, save_checkpoint
+from vita_bench.training.checkpoint import Checkpoint
 
 PAPER_SPEC = PolicySpec("ThreadNeedle", "image", 21, 21, image_shape=(3, 240, 320), crop_shape=(224, 308))
 """The paper's ThreadNeedle setting, at which Table 1 counts parameters."""
@@ -41,11 +43,12 @@ def fit(policy, batch, steps: int, lr: float, optimizer=torch.optim.AdamW) -> tu
 
 def checkpoint_round_trip(policy: str, overrides: dict[str, str], store_path, tmp_path) -> tuple[PolicyRunner, PolicyRunner]:
     """A state-PushT runner built from ``overrides`` and the one restored from its saved checkpoint."""
-    stats = EpisodeStore.load(store_path).attrs["stats"]
-    runner = build_runner(policy, "PushT", "state", stats, "cpu", overrides).eval()
-    payload = {"policy": policy, "config": config_to_dict(runner.policy.config), "task": "PushT",
-               "obs_mode": "state", "stats": stats, "model": runner.state_dict()}
-    restored = runner_from_checkpoint(load_checkpoint(save_checkpoint(tmp_path / f"{policy}.pt", payload)))
+    run = plan_run("PushT", policy, "state", "cpu", overrides, demos_path=store_path)
+    stats = run.store.attrs["stats"]
+    runner = build_runner(policy, "PushT", "state", stats, config=run.config).eval()
+    ckpt = Checkpoint(run=run.spec, config=dataclasses.asdict(run.config), stats=stats, model=runner.state_dict(),
+                      step=0)
+    restored = Checkpoint.load(ckpt.save(tmp_path / f"{policy}.pt")).build_runner()
     return runner, restored
 
 
@@ -64,5 +67,6 @@ def cli_train_and_eval(policy: str, overrides: dict[str, str], store_path, tmp_p
     monkeypatch.chdir(tmp_path)
     args = ["--policy", policy, "--task", "PushT", "--obs", "state", "--demos-path", str(store_path),
             "--preset", "cpu", *[a for k, v in overrides.items() for a in ("--set", f"{k}={v}")], "--quiet"]
-    assert main(["train", *args, "--steps", "3", "--batch-size", "8", "--eval-every", "0"]) == 0
+    args += ["--steps", "3", "--batch-size", "8"]  # the same run for both commands
+    assert main(["train", *args, "--eval-every", "0"]) == 0
     assert main(["eval", *args, "--episodes", "2", "--envs", "2", "--vectorization", "sync"]) == 0

@@ -3,21 +3,13 @@
 import pandas as pd
 import pytest
 import torch
+from cli_helpers import vita_state
 
 from vita_bench.cli import main
 
-TINY = ["--preset", "cpu", "--set", "latent_dim=32", "--set", "flow_layers=1", "--set", "decoder_blocks=1",
-        "--set", "state_hidden_dim=32", "--steps", "4", "--batch-size", "8", "--quiet"]
-
-
-@pytest.fixture
-def workdir(tmp_path, monkeypatch, pusht_store_path):
-    monkeypatch.chdir(tmp_path)
-    return tmp_path
-
 
 def common(store):
-    return ["--policy", "vita", "--task", "PushT", "--obs", "state", "--demos-path", str(store)] + TINY
+    return vita_state(store, 4)
 
 
 def test_train_eval_leaderboard(workdir, pusht_store_path, capsys):
@@ -28,7 +20,7 @@ def test_train_eval_leaderboard(workdir, pusht_store_path, capsys):
     log = pd.read_csv(run_dirs[0] / "train_log.csv")
     assert log["step"].tolist() == [2, 4] and log["eval_success"].notna().all()
 
-    for _ in range(2):  # finds the newest checkpoint; two rows for the same seed
+    for _ in range(2):  # the run the flags name, evaluated twice: two rows
         assert main(["eval", *common(pusht_store_path), "--episodes", "2", "--envs", "2", "--vectorization", "sync"]) == 0
     out = capsys.readouterr().out
     assert "success" in out and "latency per chunk" in out and "peak inference memory" in out
@@ -38,21 +30,23 @@ def test_train_eval_leaderboard(workdir, pusht_store_path, capsys):
     assert row.task == "PushT" and row.policy == "vita" and row.episodes == 2 and row.obs_mode == "state"
     assert 0 <= row.success_ci_low <= row.success_rate <= row.success_ci_high <= 1
     assert row.latency_ms_median > 0 and row.peak_infer_mem_bytes > 0 and row.params_head < row.params_total
-    assert 0 <= row.mean_coverage <= 1 and row.device == "cpu" and row.train_steps == 4
+    assert row.metric_name == "coverage" and 0 <= row.metric_mean <= 1 and row.device == "cpu"
+    assert row.checkpoint_step == row.steps == 4
 
     assert main(["leaderboard"]) == 0
     board = pd.read_csv(workdir / "results" / "leaderboard.csv")
     assert len(board) == 1 and board.iloc[0].seeds == 1
 
 
-def test_train_resumes_from_last_checkpoint(workdir, pusht_store_path, capsys):
+def test_training_a_complete_run_again_trains_nothing(workdir, pusht_store_path, capsys):
     args = ["train", *common(pusht_store_path), "--eval-every", "0"]
     assert main(args) == 0
-    more = [a if a != "4" else "6" for a in args]
-    assert main(more) == 0
-    assert "resuming" in capsys.readouterr().out
+    assert "trained 4 steps" in capsys.readouterr().out
+    assert main(args) == 0
+    out = capsys.readouterr().out
+    assert "nothing left to train" in out and "trained 0 steps" in out
     ckpt = torch.load(next((workdir / "runs" / "PushT").iterdir()) / "last.pt", weights_only=True)
-    assert ckpt["step"] == 6
+    assert ckpt["step"] == 4
 
 
 @pytest.mark.parametrize(
@@ -78,12 +72,15 @@ def test_bad_input_gives_one_clear_line(workdir, capsys, argv, message):
 
 
 @pytest.mark.parametrize("argv", [["eval", "--policy", "vita", "--task", "PushT", "--obs", "pixels"],
-                                  ["eval", "--policy", "vita", "--task", "PushT", "--episodes", "0"]])
+                                  ["eval", "--policy", "vita", "--task", "PushT", "--episodes", "0"],
+                                  ["eval", "--policy", "vita", "--task", "PushT", "--seed", str(2**32)],
+                                  ["eval", "--policy", "vita", "--task", "PushT", "--eval-seed", str(2**63)]])
 def test_bad_option_values_exit_nonzero(workdir, capsys, argv):
     with pytest.raises(SystemExit) as exc:
         main(argv)
     assert exc.value.code == 2
-    assert "error: argument --" in capsys.readouterr().err
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "error: argument --" in err[0] and "(see `vita-bench eval --help`)" in err[0]
 
 
 def test_corrupt_checkpoint(workdir, capsys):
@@ -107,4 +104,4 @@ def test_checkpoint_of_another_policy_or_task_is_refused(workdir, pusht_store_pa
     assert main(["train", *common(pusht_store_path), "--eval-every", "0"]) == 0
     ckpt = next((workdir / "runs" / "PushT").iterdir()) / "last.pt"
     assert main(["eval", "--policy", "vita", "--task", "Can", "--checkpoint", str(ckpt)]) == 2
-    assert "holds policy 'vita' for task 'PushT', not 'vita' for 'Can'" in capsys.readouterr().err
+    assert "policy for task 'PushT'; --task Can contradicts it" in capsys.readouterr().err

@@ -28,6 +28,6 @@ def test_eval_trains_and_evaluates_from_scratch(tmp_path, monkeypatch, capsys, t
     monkeypatch.chdir(tmp_path)
     assert main(["eval", "--policy", "vita", "--task", task, "--obs", obs, *TINY]) == 0
     out = capsys.readouterr().out
-    assert "generating 2 scripted" in out and "training one with the task's default budget" in out
+    assert "generating 2 scripted" in out and "no complete checkpoint" in out and "training it for 2 steps" in out
     row = pd.read_csv(tmp_path / "results" / "results.csv").iloc[0]
-    assert row.task == task and row.obs_mode == obs and row.episodes == 1 and row.train_steps == 2
+    assert row.task == task and row.obs_mode == obs and row.episodes == 1 and row.checkpoint_step == 2

@@ -29,7 +29,7 @@ def test_latency_and_parameter_count():
     assert count_parameters([net, net]) == 20
 
 
-def follow_agent(obs):
+def follow_agent(obs, generators):
     """A trivial controller: hold still at the current position (B, 8, 2)."""
     pos = obs["state"][:, :2]
     return np.repeat(pos[:, None, :], 8, axis=1)

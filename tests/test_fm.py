@@ -69,8 +69,8 @@ def test_backbone_learning_rate_scale():
 def test_bad_variant_is_a_usage_error():
     from vita_bench.errors import UsageError
 
-    with pytest.raises(UsageError, match="valid variants: transformer, mlp, unet, cross"):
-        FMPolicy(FMConfig(variant="nope"), STATE_SPEC)
+    with pytest.raises(UsageError, match="bad value 'nope' for variant; valid values: transformer, mlp, unet, cross"):
+        FMConfig(variant="nope")  # refused by the config itself, before any policy or demo exists
 
 
 OVERRIDES = {"hidden_dim": "32", "num_layers": "1", "num_heads": "4", "state_hidden_dim": "32"}

@@ -27,3 +27,15 @@ def test_readme_task_table_matches_the_registry():
         assert (int(act), int(state), int(env_state)) == (spec.action_dim, spec.state_dim, spec.env_state_dim), name
         assert abs(float(fps) - spec.fps) < 0.01 and int(steps) == spec.max_episode_steps, name
         assert (camera, image, int(demos)) == (spec.camera, "x".join(map(str, spec.image_size)), spec.paper_demos), name
+
+
+def test_readme_results_columns_match_the_schema():
+    from vita_bench.leaderboard.schema import EPISODE_COLUMNS, RESULT_COLUMNS
+
+    def column_lists(text: str) -> list[str]:  # the backticked, comma-separated names, in order
+        return [n.strip() for chunk in text.split("`")[1::2] if "," in chunk for n in chunk.split(",")]
+
+    text = README.read_text().split("### Results columns", 1)[1].split("### Leaderboard", 1)[0]
+    summary, episodes = text.split("results_episodes.csv`", 1)
+    assert column_lists(summary) == RESULT_COLUMNS
+    assert column_lists(episodes) == EPISODE_COLUMNS

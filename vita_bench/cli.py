@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import hashlib
 import os
 import sys
 from pathlib import Path
 
+from vita_bench.argtypes import whole_number
 from vita_bench.errors import PluginError, UsageError
 
 DEFAULT_DATA = "data"
@@ -15,62 +15,44 @@ DEFAULT_RUNS = "runs"
 DEFAULT_RESULTS = "results/results.csv"
 DEFAULT_LEADERBOARD = "results/leaderboard.csv"
 DEFAULT_DEMO_WORKERS = min(8, os.cpu_count() or 1)
+DEFAULT_ENVS = min(25, os.cpu_count() or 1)
 
 
 # -- helpers ---------------------------------------------------------------------------------
-def _whole_number(minimum: int):
-    def parse(text: str) -> int:
-        try:
-            value = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
-        if value < minimum:
-            raise argparse.ArgumentTypeError(f"expected a number >= {minimum}, got {value}")
-        return value
+class Parser(argparse.ArgumentParser):
+    """argparse that reports a bad command line in one line (and where to look), not the usage block."""
 
-    return parse
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
 
 
-positive_int = _whole_number(1)
-nonnegative_int = _whole_number(0)
+positive_int = whole_number(1)
+nonnegative_int = whole_number(0)
+seed_int = whole_number(0, 2**32 - 1)
 
 
-def run_name(policy: str, obs: str, preset: str | None, overrides: dict[str, str], seed: int) -> str:
-    name = f"{policy}-{obs}" + (f"-{preset}" if preset else "")
-    if overrides:
-        digest = hashlib.sha1(" ".join(f"{k}={v}" for k, v in sorted(overrides.items())).encode()).hexdigest()[:8]
-        name += f"-{digest}"
-    return f"{name}-seed{seed}"
+def _execution(args):
+    from vita_bench.pipeline import Execution
+    from vita_bench.policies.runner import resolve_device
+
+    return Execution(envs=args.envs, vectorization=args.vectorization, batch_inference=args.batch_inference,
+                     device=resolve_device(args.device), demo_workers=args.demo_workers, progress=not args.quiet)
 
 
-def newest_checkpoint(runs: Path, task: str, pattern: str) -> Path | None:
-    found = sorted((runs / task).glob(f"{pattern}/last.pt"), key=lambda p: p.stat().st_mtime)
-    return found[-1] if found else None
+def _plan(args):
+    from vita_bench.pipeline import plan_run
+    from vita_bench.policies.config import parse_overrides
+
+    return plan_run(args.task, args.policy, args.obs or "image", args.preset, parse_overrides(args.set), args.seed,
+                    args.steps, args.batch_size, args.demo_episodes, args.demo_seed, args.demos_path)
 
 
-def load_or_make_demos(args, task: str, with_images: bool, say):
-    from vita_bench.datasets.demos import default_store_path, generate_demos
-    from vita_bench.datasets.store import EpisodeStore
+def _train_options(args):
+    from vita_bench.training.trainer import TrainOptions
 
-    explicit = getattr(args, "demos_path", None)  # an explicit store must exist
-    path = Path(explicit) if explicit else default_store_path(args.data, task)
-    if explicit or path.exists():
-        store = EpisodeStore.load(path)
-        if with_images and "img" not in store.data:
-            raise UsageError(f"{path} has no images; image training needs demos made without --no-images")
-        return store
-    from vita_bench.envs import get_task
-
-    n = getattr(args, "demo_episodes", None) or get_task(task).paper_demos
-    say(f"no demonstrations at {path}: generating {n} scripted {task} episodes")
-    store, report = generate_demos(task, n, seed=0, with_images=with_images, progress=not args.quiet,
-                                   workers=args.demo_workers)
-    say(report.summary())
-    store.save(path)
-    return store
+    return TrainOptions(eval_every=args.eval_every, eval_episodes=args.eval_episodes, eval_seed=args.eval_seed)
 
 
-# -- subcommands -----------------------------------------------------------------------------
 def cmd_tasks(args) -> int:
     from vita_bench.envs import TASKS
 
@@ -102,150 +84,147 @@ def cmd_policies(args) -> int:
 
 
 def cmd_demos(args) -> int:
-    from vita_bench.datasets.demos import default_store_path, generate_demos
     from vita_bench.envs import get_task
+    from vita_bench.pipeline import Execution, make_demos
+    from vita_bench.runspec import DemoSpec
 
-    spec = get_task(args.task)
-    n = args.episodes or spec.paper_demos
-    store, report = generate_demos(args.task, n, seed=args.seed, with_images=not args.no_images,
-                                   progress=not args.quiet, workers=args.workers)
-    path = store.save(Path(args.out) if args.out else default_store_path(args.data, args.task))
-    print(report.summary())
-    print(f"wrote {store.n_episodes} episodes, {store.n_steps} steps to {path}")
+    demos = DemoSpec(episodes=args.episodes or get_task(args.task).paper_demos, seed=args.seed,
+                     images=not args.no_images)
+    execution = Execution(demo_workers=args.workers, progress=not args.quiet)
+    if args.out:
+        from vita_bench.datasets.demos import generate_demos
+        from vita_bench.fileio import check_writable
+
+        check_writable(args.out)
+        store, report = generate_demos(args.task, demos.episodes, seed=demos.seed, with_images=demos.images,
+                                       progress=not args.quiet, workers=args.workers)
+        print(report.summary())
+        path = store.save(args.out)
+    else:
+        path = make_demos(args.task, demos, args.data, execution, print)
+    print(f"wrote {demos.episodes} episodes to {path}")
     return 0
-
-
-def _train_config(args, task_spec):
-    from vita_bench.training.trainer import TrainConfig
-
-    return TrainConfig(
-        steps=args.steps or task_spec.default_train_steps,
-        batch_size=args.batch_size,
-        eval_every=args.eval_every,
-        eval_episodes=args.eval_episodes,
-        eval_envs=args.envs,
-        seed=args.seed,
-        vectorization=args.vectorization,
-    )
-
-
-def _train(args, say):
-    from vita_bench.envs import get_task
-    from vita_bench.policies.config import build_config, parse_overrides
-    from vita_bench.policies.registry import load_policy_class
-    from vita_bench.policies.runner import resolve_device
-    from vita_bench.training.trainer import train
-
-    spec = get_task(args.task)
-    overrides = parse_overrides(args.set)
-    device = resolve_device(args.device)
-    build_config(load_policy_class(args.policy).config_class, args.preset, overrides)  # fail before demos
-    cfg = _train_config(args, spec)
-    store = load_or_make_demos(args, args.task, args.obs == "image", say)
-    run_dir = Path(args.run_dir) if args.run_dir else Path(args.runs) / args.task / run_name(
-        args.policy, args.obs, args.preset, overrides, args.seed)
-    say(f"training {args.policy} on {args.task} ({args.obs} obs) for {cfg.steps} steps on {device} -> {run_dir}")
-    result = train(args.policy, args.task, args.obs, store, run_dir, cfg, args.preset, overrides, device,
-                   progress=not args.quiet)
-    say(f"trained {result.steps} steps in {result.seconds:.0f} s; checkpoint {result.last}"
-        + (f"; best periodic success {result.best_success:.0%}" if result.best_success is not None else ""))
-    return result
 
 
 def cmd_train(args) -> int:
-    _train(args, print)
+    from vita_bench.pipeline import train_run
+
+    run = _plan(args)
+    result = train_run(run, args.data, args.runs, _train_options(args), _execution(args), args.run_dir)
+    print(f"trained {result.trained} steps in {result.seconds:.0f} s (run at step {result.steps} of "
+          f"{run.spec.steps}); checkpoint {result.last}"
+          + (f"; best periodic success {result.best_success:.0%}" if result.best_success is not None else ""))
     return 0
 
 
-def cmd_eval(args) -> int:
-    from vita_bench.envs import get_task
-    from vita_bench.evaluation.evaluate import evaluate_checkpoint
-    from vita_bench.leaderboard.results import append_result, read_results
-    from vita_bench.policies.config import parse_overrides
-    from vita_bench.policies.registry import load_policy_class
-    from vita_bench.policies.runner import resolve_device
-    from vita_bench.training.checkpoint import load_checkpoint
+def _checkpoint_to_evaluate(args, protocol, execution) -> Path:
+    """``--checkpoint`` (checked against any --policy/--task/--obs given), or the run the flags name."""
+    from vita_bench import pipeline
+    from vita_bench.training.checkpoint import Checkpoint
 
-    load_policy_class(args.policy)
-    get_task(args.task)
-    device = resolve_device(args.device)
-    if Path(args.results).exists():
-        read_results(args.results)  # refuse to start if the store can't take the row
     if args.checkpoint:
-        checkpoint = Path(args.checkpoint)
-        ckpt = load_checkpoint(checkpoint)
-        if (ckpt["task"], ckpt["policy"]) != (args.task, args.policy):
-            raise UsageError(f"{checkpoint} holds policy {ckpt['policy']!r} for task {ckpt['task']!r}, "
-                             f"not {args.policy!r} for {args.task!r}")
-    else:
-        overrides = parse_overrides(args.set)
-        exact = args.preset or overrides
-        pattern = run_name(args.policy, args.obs, args.preset, overrides, args.seed) if exact else f"{args.policy}-{args.obs}-*"
-        checkpoint = newest_checkpoint(Path(args.runs), args.task, pattern)
-        if checkpoint is None:
-            print(f"no {args.policy} checkpoint for {args.task} ({args.obs} obs) under {args.runs}/: "
-                  f"training one with the task's default budget")
-            checkpoint = _train(args, print).last
-        else:
-            print(f"evaluating {checkpoint}")
-    row = evaluate_checkpoint(checkpoint, episodes=args.episodes, eval_seed=args.eval_seed, num_envs=args.envs,
-                              device=device, vectorization=args.vectorization, progress=not args.quiet)
-    path = append_result(args.results, row)
-    print(f"{row['task']} / {row['policy']} ({row['obs_mode']} obs, {row['train_steps']} steps): "
-          f"success {row['success_rate']:.0%} over {row['episodes']} episodes "
-          f"(95% CI {row['success_ci_low']:.0%}-{row['success_ci_high']:.0%})"
-          + "".join(f", {k} {v:.3f}" for k, v in row.items() if k.startswith("mean_") and k != "mean_episode_length"))
-    print(f"latency per chunk (batch 1, {row['device']}): {row['latency_ms_median']:.2f} ms median, "
-          f"{row['latency_ms_p90']:.2f} ms p90; head only {row['head_latency_ms_median']:.2f} / "
-          f"{row['head_latency_ms_p90']:.2f} ms")
-    print(f"peak inference memory (head): {row['peak_infer_mem_bytes'] / 2**20:.2f} MiB "
-          f"[{row['memory_method']}]; parameters {row['params_total'] / 1e6:.2f} M "
-          f"({row['params_head'] / 1e6:.2f} M without the observation encoder)")
-    print(f"appended to {path}")
+        path = Path(args.checkpoint)
+        run = Checkpoint.load(path).run
+        for flag, given, held in (("--policy", args.policy, run.policy), ("--task", args.task, run.task),
+                                  ("--obs", args.obs, run.obs_mode)):
+            if given is not None and given != held:
+                raise UsageError(f"{path} holds a {run.obs_mode}-observation {run.policy!r} policy for task "
+                                 f"{run.task!r}; {flag} {given} contradicts it")
+        print(f"evaluating {path} ({run.describe()})")
+        return path
+    if args.policy is None or args.task is None:
+        raise UsageError("eval needs --policy and --task, or --checkpoint FILE")
+    run = _plan(args)
+    directory = Path(args.run_dir) if args.run_dir else pipeline.run_dir(run.spec, args.runs)
+    pipeline.ensure_checkpoint(run, args.data, args.runs, _train_options(args), execution, directory)
+    path = pipeline.checkpoint_of(directory, protocol)
+    print(f"evaluating {path} ({run.spec.describe()})")
+    return path
+
+
+def cmd_eval(args) -> int:
+    from vita_bench import pipeline
+    from vita_bench.leaderboard.results import episodes_path
+    from vita_bench.runspec import EvalProtocol
+
+    kind = "file" if args.checkpoint else ("best" if args.best else "last")
+    protocol = EvalProtocol(episodes=args.episodes, eval_seed=args.eval_seed, checkpoint=kind)
+    execution = _execution(args)
+    pipeline.check_results(args.results)  # refuse before the work if the store can't take the row
+    checkpoint = _checkpoint_to_evaluate(args, protocol, execution)
+    result = pipeline.evaluate(checkpoint, protocol, execution)
+    path = pipeline.record(result, args.results)
+    row = result.row
+    metric = f", mean {row.metric_name} {row.metric_mean:.3f}" if row.metric_name else ""
+    print(f"{row.task} / {row.policy} ({row.obs_mode} obs, run {row.run_id}, seed {row.seed}, "
+          f"{row.checkpoint_step} steps): success {row.success_rate:.0%} over {row.episodes} episodes "
+          f"(95% CI {row.success_ci_low:.0%}-{row.success_ci_high:.0%}){metric}")
+    print(f"latency per chunk (batch 1, {row.device}): {row.latency_ms_median:.2f} ms median, "
+          f"{row.latency_ms_p90:.2f} ms p90; head only {row.head_latency_ms_median:.2f} / "
+          f"{row.head_latency_ms_p90:.2f} ms")
+    print(f"peak inference memory (head): {row.peak_infer_mem_bytes / 2**20:.2f} MiB "
+          f"[{row.memory_method}]; parameters {row.params_total / 1e6:.2f} M "
+          f"({row.params_head / 1e6:.2f} M without the observation encoder)")
+    print(f"appended to {path} (episodes in {episodes_path(path)})")
     return 0
 
 
 def cmd_leaderboard(args) -> int:
-    from vita_bench.leaderboard.aggregate import leaderboard
-    from vita_bench.leaderboard.results import read_results, write_csv_atomic
+    from vita_bench.leaderboard.aggregate import compact, leaderboard
+    from vita_bench.leaderboard.results import read_results, write_table
 
     table = leaderboard(read_results(args.results))
-    write_csv_atomic(table, args.out)
-    with_cols = ["task", "policy", "variant", "preset", "obs_mode", "seeds", "success_rate_mean", "success_rate_std",
-                 "latency_ms_median_mean"]
-    print(table[[c for c in with_cols if c in table]].to_string(index=False))
-    print(f"wrote {len(table)} rows to {args.out}")
+    out = args.out or DEFAULT_LEADERBOARD.replace(".csv", f".{args.format}")
+    write_table(table if args.format == "csv" else compact(table), out, args.format)
+    if not table.empty:
+        print(compact(table).to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    print(f"wrote {len(table)} rows to {out}")
     return 0
 
 
 # -- parser ----------------------------------------------------------------------------------
-def _add_policy_args(p, with_train: bool = True) -> None:
-    p.add_argument("--policy", required=True, help="a policy name from `vita-bench policies`")
-    p.add_argument("--task", required=True, help="a task name from `vita-bench tasks`")
-    p.add_argument("--obs", choices=["image", "state"], default="image", help="observation mode (default image)")
-    p.add_argument("--seed", type=nonnegative_int, default=42, help="training seed (default 42)")
-    p.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda")
+def _add_run_args(p, required: bool = True) -> None:
+    """The flags that name a run (its RunSpec), and how its demos are found or made."""
+    p.add_argument("--policy", required=required, help="a policy name from `vita-bench policies`")
+    p.add_argument("--task", required=required, help="a task name from `vita-bench tasks`")
+    p.add_argument("--obs", choices=["image", "state"], default=None,
+                   help="observation mode: image (+ proprio, the paper's setting; default) or state")
+    p.add_argument("--seed", type=seed_int, default=42, help="training seed (default 42)")
     p.add_argument("--preset", default=None, help="named config preset of the policy, e.g. cpu")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override any policy config field")
-    p.add_argument("--data", default=DEFAULT_DATA, help="root of the demo stores (default ./data)")
-    p.add_argument("--demos-path", default=None, help="an episode store to train on (default DATA/TASK/demos.zarr)")
+    p.add_argument("--steps", type=positive_int, default=None,
+                   help="total training budget in steps, part of the run's identity (default: the task's)")
+    p.add_argument("--batch-size", type=positive_int, default=128, help="training batch size (default 128)")
     p.add_argument("--demo-episodes", type=positive_int, default=None,
-                   help="demos to generate when none exist (default: the paper's count)")
-    p.add_argument("--demo-workers", type=positive_int, default=DEFAULT_DEMO_WORKERS,
-                   help=f"processes that generate them (default {DEFAULT_DEMO_WORKERS}: the CPUs, at most 8)")
+                   help="scripted demos the run trains on (default: the paper's count)")
+    p.add_argument("--demo-seed", type=seed_int, default=0, help="seed of the first demo attempt (default 0)")
+    p.add_argument("--demos-path", default=None, help="train on this episode store instead of scripted demos")
+    p.add_argument("--data", default=DEFAULT_DATA, help="root of the demo stores (default ./data)")
     p.add_argument("--runs", default=DEFAULT_RUNS, help="root of run directories (default ./runs)")
-    p.add_argument("--run-dir", default=None, help="run directory (default RUNS/TASK/NAME)")
-    p.add_argument("--steps", type=positive_int, default=None, help="training steps (default: the task's budget)")
-    p.add_argument("--batch-size", type=positive_int, default=128)
-    p.add_argument("--eval-episodes", type=positive_int, default=50, help="episodes per periodic evaluation")
-    p.add_argument("--envs", type=positive_int, default=25, help="parallel evaluation environments (default 25)")
-    p.add_argument("--vectorization", choices=["async", "sync"], default="async")
+    p.add_argument("--run-dir", default=None, help="run directory (default RUNS/TASK/<run name and id>)")
+
+
+def _add_execution_args(p) -> None:
+    """How the work runs: never part of an identity."""
+    p.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda (default auto)")
+    p.add_argument("--demo-workers", type=positive_int, default=DEFAULT_DEMO_WORKERS,
+                   help=f"processes that generate missing demos (default {DEFAULT_DEMO_WORKERS}: the CPUs, at most 8)")
+    p.add_argument("--eval-episodes", type=positive_int, default=50, help="episodes per periodic evaluation (default 50)")
+    p.add_argument("--eval-seed", type=seed_int, default=100_000,
+                   help="seed of evaluation episode 0; episode k runs seed + k (default 100000)")
+    p.add_argument("--envs", type=positive_int, default=DEFAULT_ENVS,
+                   help=f"parallel evaluation environments (default {DEFAULT_ENVS}: the CPUs, at most 25)")
+    p.add_argument("--vectorization", choices=["async", "sync"], default="async",
+                   help="worker processes (async, default) or one process (sync)")
+    p.add_argument("--batch-inference", action="store_true",
+                   help="batch the episodes that need a chunk at the same step (faster on a GPU; results then "
+                        "depend on --envs in the last bits)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="vita-bench", description=__doc__)
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    parser = Parser(prog="vita-bench", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=Parser)
 
     sub.add_parser("tasks", help="list the registered tasks").set_defaults(func=cmd_tasks)
     sub.add_parser("policies", help="list the registered policies (and broken plugins)").set_defaults(func=cmd_policies)
@@ -253,29 +232,34 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("demos", help="scripted demonstrations -> episode store")
     p.add_argument("--task", required=True)
     p.add_argument("--episodes", type=positive_int, default=None, help="successful episodes (default: paper count)")
-    p.add_argument("--seed", type=nonnegative_int, default=0, help="first episode seed (default 0)")
+    p.add_argument("--seed", type=seed_int, default=0, help="first episode seed (default 0)")
     p.add_argument("--no-images", action="store_true", help="skip camera images (state-only training)")
     p.add_argument("--workers", type=positive_int, default=DEFAULT_DEMO_WORKERS,
                    help=f"expert processes (default {DEFAULT_DEMO_WORKERS}: the CPUs, at most 8); "
                         "the store does not depend on it")
     p.add_argument("--data", default=DEFAULT_DATA)
-    p.add_argument("--out", default=None, help="store path (default DATA/TASK/demos.zarr)")
+    p.add_argument("--out", default=None,
+                   help="store path (default DATA/TASK/demos-<N>ep-seed<S>[-state].zarr, where train and eval look)")
     p.add_argument("--quiet", action="store_true")
     p.set_defaults(func=cmd_demos)
 
     p = sub.add_parser("train", help="train a policy; checkpoints in a run directory")
-    _add_policy_args(p)
-    p.add_argument("--eval-every", type=nonnegative_int, default=200, help="periodic evaluation (0: off)")
+    _add_run_args(p)
+    _add_execution_args(p)
+    p.add_argument("--eval-every", type=nonnegative_int, default=200, help="periodic evaluation (0: off; default 200)")
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("eval", help="evaluate (success, latency, memory) -> results store")
-    _add_policy_args(p)
-    p.add_argument("--checkpoint", default=None, help="checkpoint file (default: newest for policy and task)")
+    _add_run_args(p, required=False)
+    _add_execution_args(p)
+    p.add_argument("--checkpoint", default=None,
+                   help="evaluate this file (its policy, task and obs mode come from it); default: the run the "
+                        "flags name, trained first if it has no complete checkpoint")
+    p.add_argument("--best", action="store_true", help="evaluate the run's best.pt instead of last.pt")
     p.add_argument("--episodes", type=positive_int, default=50, help="evaluation episodes (default 50)")
-    p.add_argument("--eval-seed", type=nonnegative_int, default=100_000, help="seed of episode 0 (default 100000)")
     p.add_argument("--eval-every", type=nonnegative_int, default=0,
                    help="periodic evaluation if eval has to train (default 0: off)")
-    p.add_argument("--results", default=DEFAULT_RESULTS)
+    p.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default {DEFAULT_RESULTS})")
     p.set_defaults(func=cmd_eval)
 
     p = sub.add_parser("bench", help="efficiency table: parameters, latency, peak memory (Table 1)")
@@ -284,9 +268,11 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_arguments(p)
     p.set_defaults(func=bench.cmd_bench)
 
-    p = sub.add_parser("leaderboard", help="results store -> leaderboard CSV")
-    p.add_argument("--results", default=DEFAULT_RESULTS)
-    p.add_argument("--out", default=DEFAULT_LEADERBOARD)
+    p = sub.add_parser("leaderboard", help="results store -> leaderboard table")
+    p.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default {DEFAULT_RESULTS})")
+    p.add_argument("--format", choices=["csv", "md", "tex"], default="csv",
+                   help="csv (every column, default), md or tex (the compact table papers and READMEs show)")
+    p.add_argument("--out", default=None, help="output file (default results/leaderboard.<format>)")
     p.set_defaults(func=cmd_leaderboard)
     return parser
 
@@ -302,6 +288,10 @@ def main(argv: list[str] | None = None) -> int:
         return 3
     except UsageError as exc:
         print(f"vita-bench: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a disk that filled up or a path that vanished mid-run: still one line
+        where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
+        print(f"vita-bench: error: {exc.strerror or exc}{where}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("vita-bench: interrupted; checkpoints and results written so far are kept", file=sys.stderr)

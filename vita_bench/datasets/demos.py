@@ -18,12 +18,10 @@ from pathlib import Path
 import numpy as np
 
 from vita_bench.datasets.normalization import compute_stats
-from vita_bench.datasets.store import EpisodeStore
+from vita_bench.datasets.store import LOWDIM_KEYS, EpisodeStore
 from vita_bench.envs import get_task, make_env, make_expert
 from vita_bench.envs.processes import worker_start_method
 from vita_bench.progress import progress_bar
-
-LOWDIM_KEYS = ("agent_pos", "environment_state", "action")
 
 
 @dataclass

@@ -61,9 +61,20 @@ class WindowSampler:
             out["image"] = np.asarray(self.images[t0])
         return out
 
-    def iterate(self, batch_size: int, rng: np.random.Generator) -> Iterator[dict[str, np.ndarray]]:
-        """Endless batches; start indices are reshuffled every epoch."""
+    def batch_at(self, step: int, batch_size: int, seed: int) -> dict[str, np.ndarray]:
+        """The batch of training step ``step``: epochs are permutations seeded by ``(seed, epoch)``.
+
+        A function of its arguments alone, so a resumed run draws exactly the batches the
+        uninterrupted run would have (a store smaller than a batch gives the whole store).
+        """
+        per_epoch = max(len(self) // batch_size, 1)
+        epoch, index = divmod(step, per_epoch)
+        order = np.random.default_rng([seed, epoch]).permutation(len(self))
+        return self.batch(order[index * batch_size : (index + 1) * batch_size])
+
+    def iterate(self, batch_size: int, seed: int, start: int = 0) -> Iterator[dict[str, np.ndarray]]:
+        """Endless batches from step ``start`` on."""
+        step = start
         while True:
-            order = rng.permutation(len(self))
-            for i in range(0, len(order) - batch_size + 1 if len(order) >= batch_size else 1, batch_size):
-                yield self.batch(order[i : i + batch_size])
+            yield self.batch_at(step, batch_size, seed)
+            step += 1

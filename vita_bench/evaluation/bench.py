@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import pandas as pd
 import torch
 
+from vita_bench.argtypes import image_size, whole_number
 from vita_bench.errors import UsageError
 from vita_bench.evaluation.efficiency import (
     count_parameters,
@@ -25,6 +26,8 @@ from vita_bench.evaluation.efficiency import (
     peak_memory_bytes,
     resident_bytes,
 )
+from vita_bench.fileio import atomic_write, check_writable
+from vita_bench.leaderboard.results import write_table
 from vita_bench.policies.base import PolicySpec
 from vita_bench.policies.config import build_config
 from vita_bench.policies.registry import load_policy_class
@@ -55,15 +58,16 @@ VARIANTS = (
 
 
 def add_arguments(p) -> None:
+    positive = whole_number(1)
     p.add_argument("--task", default=None, help="take dimensions and camera from a task (e.g. ThreadNeedle)")
-    p.add_argument("--action-dim", type=int, default=21, help="without --task (default 21, AV-ALOHA)")
-    p.add_argument("--state-dim", type=int, default=21, help="without --task (default 21)")
-    p.add_argument("--image-size", default="240x320", help="HxW of the one camera without --task")
+    p.add_argument("--action-dim", type=positive, default=21, help="without --task (default 21, AV-ALOHA)")
+    p.add_argument("--state-dim", type=positive, default=21, help="without --task (default 21)")
+    p.add_argument("--image-size", type=image_size, default="240x320", help="HxW of the one camera without --task")
     p.add_argument("--policies", default="all", help="comma-separated policy names to include (default all)")
     p.add_argument("--device", default="auto")
-    p.add_argument("--calls", type=int, default=100, help="timed calls per latency figure (default 100)")
-    p.add_argument("--train-steps", type=int, default=5, help="timed training steps (default 5)")
-    p.add_argument("--batch-size", type=int, default=128, help="training batch size (default 128)")
+    p.add_argument("--calls", type=positive, default=100, help="timed calls per latency figure (default 100)")
+    p.add_argument("--train-steps", type=positive, default=5, help="timed training steps (default 5)")
+    p.add_argument("--batch-size", type=positive, default=128, help="training batch size (default 128)")
     p.add_argument("--out", default=None, help="write the table as CSV")
     p.add_argument("--plot", default=None, help="write a latency / memory bar chart PNG")
 
@@ -77,6 +81,9 @@ def bench_spec(args) -> PolicySpec:
         h, w = (int(v) for v in args.image_size.lower().split("x"))
     except ValueError:
         raise UsageError(f"bad --image-size {args.image_size!r}: expected HxW, e.g. 240x320") from None
+    if h < 1 or w < 1 or args.action_dim < 1 or args.state_dim < 1:  # add_arguments' types refuse these
+        raise UsageError(f"bad bench sizes: --image-size {args.image_size}, --action-dim {args.action_dim}, "
+                         f"--state-dim {args.state_dim}; each must be >= 1")
     crop = (round(h * 0.9333), round(w * 0.9625)) if (h, w) == (240, 320) else (round(0.875 * h), round(0.875 * w))
     return PolicySpec("bench", "image", args.action_dim, args.state_dim, image_shape=(3, h, w), crop_shape=crop)
 
@@ -193,19 +200,22 @@ def plot(table: pd.DataFrame, path: str) -> None:
         ax.invert_yaxis()
     fig.suptitle(f"vita-bench bench on {table.device.iloc[0]}")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    try:
+        atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+    finally:
+        plt.close(fig)
 
 
 def cmd_bench(args) -> int:
-    from vita_bench.leaderboard.results import write_csv_atomic
-
+    for out in (args.out, args.plot):  # refuse an unwritable output before minutes of measuring
+        if out:
+            check_writable(out)
     table = run_bench(args)
     cols = ["variant", "params_m", "cond_params_m", "latency_ms", "head_latency_ms", "head_latency_p90_ms",
             "infer_mem_mib", "infer_act_mib", "train_mem_mib", "train_step_ms", "head_latency_x_vita", "infer_mem_x_vita"]
     print(table[[c for c in cols if c in table]].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     if args.out:
-        write_csv_atomic(table, args.out)
+        write_table(table, args.out)
         print(f"wrote {args.out}")
     if args.plot:
         plot(table, args.plot)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import platform
 import time
+import hashlib
+import uuid
 from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
@@ -14,6 +16,7 @@ import torch
 
 from vita_bench import __version__
 from vita_bench.envs import get_task
+from vita_bench.errors import PluginError
 from vita_bench.evaluation.efficiency import (
     MEMORY_METHOD,
     count_parameters,
@@ -24,8 +27,10 @@ from vita_bench.evaluation.efficiency import (
 )
 from vita_bench.evaluation.rollout import run_episodes
 from vita_bench.evaluation.stats import wilson_interval
+from vita_bench.leaderboard.schema import EpisodeRow, ResultRow
 from vita_bench.policies.runner import PolicyRunner
-from vita_bench.training.checkpoint import load_checkpoint, runner_from_checkpoint
+from vita_bench.runspec import EvalProtocol
+from vita_bench.training.checkpoint import Checkpoint
 
 
 @dataclass
@@ -55,9 +60,20 @@ def sample_observation(runner: PolicyRunner, batch_size: int = 1, seed: int = 0)
     return {k: v.to(runner.device) for k, v in obs.items()}
 
 
-@torch.no_grad()
 def measure_efficiency(runner: PolicyRunner, calls: int = 100, warmup: int = 10) -> Efficiency:
     """Latency per chunk at batch size 1 and peak inference memory, whole policy and head."""
+    try:
+        return _measure_efficiency(runner, calls, warmup)
+    except PluginError:
+        raise
+    except Exception as exc:  # a plugin can fail in any way while it is timed
+        name = getattr(runner.policy, "name", type(runner.policy).__name__)
+        raise PluginError(f"policy {name!r} raised while its latency and memory were measured: "
+                          f"{type(exc).__name__}: {exc}") from exc
+
+
+@torch.no_grad()
+def _measure_efficiency(runner: PolicyRunner, calls: int, warmup: int) -> Efficiency:
     policy, device = runner.policy.eval(), runner.device
     obs = sample_observation(runner)
     with latency_threads(device) as threads:
@@ -92,67 +108,73 @@ def versions() -> dict[str, str]:
     }
 
 
+@dataclass
+class EvalResult:
+    row: ResultRow
+    episodes: list[EpisodeRow]
+
+
+def file_sha256(path: Path, length: int = 16) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()[:length]
+
+
 def evaluate_checkpoint(
     checkpoint: str | Path,
-    episodes: int = 50,
-    eval_seed: int = 100_000,
+    protocol: EvalProtocol = EvalProtocol(),
     num_envs: int = 25,
-    device: torch.device = torch.device("cpu"),
     vectorization: str = "async",
+    batch_inference: bool = False,
+    device: torch.device = torch.device("cpu"),
     latency_calls: int = 100,
     progress: bool = True,
-) -> dict:
-    """One results row for a checkpoint (see README, "Results columns")."""
+) -> EvalResult:
+    """Evaluate a checkpoint file under ``protocol``: one results row and its episodes."""
     checkpoint = Path(checkpoint)
-    ckpt = load_checkpoint(checkpoint)
-    runner = runner_from_checkpoint(ckpt).to(device)
-    task = ckpt["task"]
-    spec = get_task(task)
-    torch.manual_seed(eval_seed)
+    ckpt = Checkpoint.load(checkpoint)
+    run = ckpt.run
+    runner = ckpt.build_runner().to(device)
+    spec = get_task(run.task)
     t0 = time.perf_counter()
-    result = run_episodes(runner.predict_actions, task, ckpt["obs_mode"], episodes, eval_seed,
-                          num_envs=num_envs, vectorization=vectorization, progress=progress)
+    result = run_episodes(runner.predict_actions, run.task, run.obs_mode, protocol.episodes, protocol.eval_seed,
+                          num_envs=num_envs, vectorization=vectorization, progress=progress,
+                          batch_inference=batch_inference)
     rollout_s = time.perf_counter() - t0
     eff = measure_efficiency(runner, calls=latency_calls)
     successes = int(np.sum(result.successes))
     low, high = wilson_interval(successes, result.n)
-    config = ckpt["config"]
-    row = {
-        "time": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-        "task": task,
-        "policy": ckpt["policy"],
-        "variant": config.get("variant", "default"),
-        "preset": ckpt.get("preset") or "paper",
-        "obs_mode": ckpt["obs_mode"],
-        "seed": ckpt.get("train_config", {}).get("seed"),
-        "train_steps": ckpt.get("step"),
-        "demo_episodes": ckpt.get("demo_episodes"),
-        "eval_seed": eval_seed,
-        "episodes": result.n,
-        "successes": successes,
-        "success_rate": successes / result.n,
-        "success_ci_low": low,
-        "success_ci_high": high,
-        "best_success_rate": ckpt.get("best_success"),
-        "best_success_episodes": ckpt.get("best_episodes") or None,
-        **{f"mean_{m}": float(np.mean(v)) for m, v in result.metrics.items()},
-        "mean_episode_length": float(np.mean(result.lengths)),
-        "rollout_seconds": rollout_s,
-        "latency_ms_median": eff.latency_ms_median,
-        "latency_ms_p90": eff.latency_ms_p90,
-        "head_latency_ms_median": eff.head_latency_ms_median,
-        "head_latency_ms_p90": eff.head_latency_ms_p90,
-        "latency_threads": eff.latency_threads,
-        "peak_infer_mem_bytes": eff.peak_infer_mem_bytes,
-        "infer_activation_bytes": eff.infer_activation_bytes,
-        "peak_infer_mem_bytes_total": eff.peak_infer_mem_bytes_total,
-        "memory_method": eff.memory_method,
-        "params_total": eff.params_total,
-        "params_head": eff.params_head,
-        "device": device.type if device.type == "cpu" else torch.cuda.get_device_name(device),
-        "fps": spec.fps,
-        "checkpoint": str(checkpoint),
-        "overrides": " ".join(f"{k}={v}" for k, v in sorted((ckpt.get("overrides") or {}).items())),
-        **versions(),
-    }
-    return row
+    metric = spec.extra_metrics[0] if spec.extra_metrics else ""
+    row_id = uuid.uuid4().hex[:12]
+    row = ResultRow(
+        row_id=row_id,
+        time=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        run_id=run.run_id, config_id=run.config_id,
+        task=run.task, policy=run.policy, variant=run.variant, obs_mode=run.obs_mode, preset=run.preset or "paper",
+        overrides=run.overrides_text, seed=run.seed, steps=run.steps, batch_size=run.batch_size,
+        demo_episodes=run.demos.episodes, demo_seed=run.demos.seed, demo_store=run.demos.store or "",
+        protocol_id=protocol.protocol_id, eval_checkpoint=protocol.checkpoint, episodes=result.n,
+        eval_seed=protocol.eval_seed, precision=protocol.precision,
+        envs=min(num_envs, protocol.episodes), vectorization=vectorization, batch_inference=batch_inference,
+        checkpoint=str(checkpoint), checkpoint_sha256=file_sha256(checkpoint), checkpoint_step=ckpt.step,
+        successes=successes, success_rate=successes / result.n, success_ci_low=low, success_ci_high=high,
+        best_success_rate=ckpt.best_success, best_success_episodes=ckpt.best_episodes or None,
+        best_success_step=ckpt.best_step,
+        metric_name=metric, metric_mean=float(np.mean(result.metrics[metric])) if metric else None,
+        mean_episode_length=float(np.mean(result.lengths)), rollout_seconds=rollout_s,
+        latency_ms_median=eff.latency_ms_median, latency_ms_p90=eff.latency_ms_p90,
+        head_latency_ms_median=eff.head_latency_ms_median, head_latency_ms_p90=eff.head_latency_ms_p90,
+        latency_threads=eff.latency_threads, peak_infer_mem_bytes=eff.peak_infer_mem_bytes,
+        infer_activation_bytes=eff.infer_activation_bytes, peak_infer_mem_bytes_total=eff.peak_infer_mem_bytes_total,
+        memory_method=eff.memory_method, params_total=eff.params_total, params_head=eff.params_head,
+        device=device.type if device.type == "cpu" else torch.cuda.get_device_name(device),
+        fps=spec.fps, **versions(),
+    )
+    episodes = [
+        EpisodeRow(row_id=row_id, run_id=run.run_id, episode=k, seed=seed, success=bool(ok), length=length,
+                   metric_name=metric, metric=result.metrics[metric][k] if metric else None)
+        for k, (seed, ok, length) in enumerate(zip(result.seeds, result.successes, result.lengths))
+    ]
+    return EvalResult(row, episodes)

@@ -1,8 +1,13 @@
 """Policy rollouts in Gymnasium vector envs with fixed episode seeds.
 
-Episode k runs with seed ``seed + k`` whichever worker runs it, so a seed fixes the result. Each
-worker slot executes ``n_action_steps`` actions of a predicted chunk before asking for a new one
-(receding horizon); slots that need a chunk at the same step are batched into one inference call.
+Episode k runs with seed ``seed + k`` whichever worker runs it, and draws the policy's inference
+noise from its own generator (:func:`vita_bench.policies.noise.episode_generator`), so a seed fixes
+the result. Each worker slot executes ``n_action_steps`` actions of a predicted chunk before asking
+for a new one (receding horizon). By default every episode's chunk is computed at batch size 1:
+batched matrix products round differently from single-row ones (last-bit differences that a
+chaotic simulation can amplify), so only per-episode inference makes the outcome independent of
+``num_envs``. ``batch_inference=True`` batches the slots that need a chunk at the same step, which
+is faster on a GPU and identical in distribution, not bit for bit.
 """
 
 from __future__ import annotations
@@ -20,6 +25,7 @@ from vita_bench.datasets.observation import policy_observation
 from vita_bench.envs import get_task, make_env
 from vita_bench.envs.processes import worker_start_method
 from vita_bench.errors import UsageError
+from vita_bench.policies.noise import episode_generator
 
 
 @dataclass
@@ -63,8 +69,13 @@ def run_episodes(
     num_envs: int = 25,
     vectorization: str = "async",
     progress: bool = True,
+    batch_inference: bool = False,
 ) -> RolloutResult:
-    """Roll out ``predict`` (policy observation batch -> (B, n_steps, D) actions) on seeded episodes."""
+    """Roll out ``predict`` on seeded episodes.
+
+    ``predict(obs, generators)`` maps a policy observation batch and one noise generator per row
+    to (B, n_steps, D) actions.
+    """
     if n_episodes < 1:
         raise UsageError("--episodes must be at least 1")
     spec = get_task(task)
@@ -76,6 +87,7 @@ def run_episodes(
     pending = deque(range(n_episodes))
     slot_episode: list[int | None] = [None] * num_envs
     queues = [deque() for _ in range(num_envs)]
+    streams: list = [None] * num_envs
     successes = [False] * n_episodes
     metrics = {m: [0.0] * n_episodes for m in spec.extra_metrics}
     lengths = [0] * n_episodes
@@ -87,6 +99,7 @@ def run_episodes(
             if mask[i]:
                 slot_episode[i] = pending.popleft() if pending else None
                 queues[i].clear()
+                streams[i] = episode_generator(seeds[slot_episode[i]]) if slot_episode[i] is not None else None
             ep = slot_episode[i]
             reset_seeds.append(seeds[ep] if ep is not None else idle_seed)
         obs, _ = envs.reset(seed=reset_seeds, options={"reset_mask": mask})
@@ -97,9 +110,9 @@ def run_episodes(
         obs = assign(np.ones(num_envs, dtype=bool))
         while any(ep is not None for ep in slot_episode):
             need = [i for i in range(num_envs) if slot_episode[i] is not None and not queues[i]]
-            if need:
-                chunk = predict(policy_observation(_index(obs, need), obs_mode, spec.camera))
-                for row, i in enumerate(need):
+            for rows in [need] if batch_inference and need else [[i] for i in need]:
+                chunk = predict(policy_observation(_index(obs, rows), obs_mode, spec.camera), [streams[i] for i in rows])
+                for row, i in enumerate(rows):
                     queues[i].extend(chunk[row])
             actions = np.stack([queues[i].popleft() if queues[i] else noop for i in range(num_envs)])
             obs, _, terminated, truncated, info = envs.step(actions.astype(noop.dtype))

@@ -1,29 +1,76 @@
-"""Aggregate result rows over training seeds into the leaderboard."""
+"""Aggregate result rows over training seeds into the leaderboard.
+
+A leaderboard row is one configuration (``config_id``: every run-identity field but the seed)
+under one evaluation protocol (``protocol_id``) on one device; only seeds are averaged. A run
+evaluated more than once under the same protocol counts with its newest row.
+"""
 
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
+from scipy import stats
 
-GROUP = ["task", "policy", "variant", "preset", "obs_mode"]
-MEAN_STD = ["success_rate", "best_success_rate", "latency_ms_median", "head_latency_ms_median", "peak_infer_mem_bytes"]
+from vita_bench.evaluation.stats import wilson_interval
+from vita_bench.leaderboard.schema import PROTOCOL_COLUMNS, RUN_COLUMNS
+
+GROUP = ["config_id", "protocol_id", "device"]
+MEAN_STD = ["success_rate", "best_success_rate", "metric_mean", "latency_ms_median", "head_latency_ms_median",
+            "peak_infer_mem_bytes"]
+BOOTSTRAP_RESAMPLES = 10_000
+
+
+def seed_interval(rates: np.ndarray, successes: int, episodes: int) -> tuple[float, float]:
+    """95% interval of the mean success rate: percentile bootstrap over seeds, or for a single seed
+    the Wilson interval of its episodes."""
+    if len(rates) == 1:
+        return wilson_interval(successes, episodes)
+    if np.ptp(rates) == 0:  # every resample has the same mean
+        return float(rates[0]), float(rates[0])
+    res = stats.bootstrap((rates,), np.mean, confidence_level=0.95, n_resamples=BOOTSTRAP_RESAMPLES,
+                          method="percentile", random_state=0)
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+
+
+def _summarize(group: pd.DataFrame) -> pd.Series:
+    rates = group["success_rate"].to_numpy(dtype=float)
+    low, high = seed_interval(rates, int(group["successes"].sum()), int(group["episodes"].sum()))
+    first = group.iloc[0]
+    out = {c: first[c] for c in RUN_COLUMNS + PROTOCOL_COLUMNS + ["metric_name"]}
+    out.update(seeds=len(group), seed_list=" ".join(str(s) for s in sorted(group["seed"])),
+               success_ci_low=low, success_ci_high=high)
+    for col in MEAN_STD:
+        values = pd.to_numeric(group[col], errors="coerce")
+        out[f"{col}_mean"] = values.mean()
+        out[f"{col}_std"] = values.std() if len(group) > 1 else np.nan
+    out["params_total"] = group["params_total"].max()
+    out["run_ids"] = " ".join(group["run_id"])
+    return pd.Series(out)
 
 
 def leaderboard(results: pd.DataFrame) -> pd.DataFrame:
-    """Per task and policy: mean and std over seeds, seeds and episodes counted.
-
-    A seed evaluated more than once counts with its newest row.
-    """
-    frame = results.copy()
-    for col in GROUP:
-        frame[col] = frame[col].fillna("default") if col in frame else "default"
-    frame = frame.sort_values("time").drop_duplicates(GROUP + ["seed"], keep="last")
-    present = [c for c in MEAN_STD if c in frame]
-    grouped = frame.groupby(GROUP, dropna=False)
-    table = grouped[present].agg(["mean", "std"])
-    table.columns = [f"{col}_{stat}" for col, stat in table.columns]
-    table["seeds"] = grouped["seed"].nunique()
-    table["episodes_per_seed"] = grouped["episodes"].mean()
-    if "params_total" in frame:
-        table["params_total"] = grouped["params_total"].max()
-    table = table.reset_index()
+    """Mean and std over seeds per configuration, protocol and device, with a 95% interval."""
+    frame = results.sort_values("time").drop_duplicates(["run_id", "protocol_id", "device"], keep="last")
+    frame = frame.fillna({c: "" for c in ("overrides", "demo_store", "metric_name")})
+    rows = [(*key, _summarize(group)) for key, group in frame.groupby(GROUP, sort=False, dropna=False)]
+    table = pd.DataFrame([{**dict(zip(GROUP, key)), **series} for *key, series in rows])
+    if table.empty:
+        return table
+    table = table.rename(columns={"episodes": "episodes_per_seed"})
+    first = ["task", "policy", "variant", "obs_mode", "preset", "overrides", "steps", "seeds",
+             "success_rate_mean", "success_rate_std", "success_ci_low", "success_ci_high", "episodes_per_seed"]
+    table = table[first + [c for c in table.columns if c not in first]]
     return table.sort_values(["task", "success_rate_mean"], ascending=[True, False]).reset_index(drop=True)
+
+
+COMPACT = {
+    "task": "task", "policy": "policy", "variant": "variant", "obs_mode": "obs", "preset": "preset",
+    "overrides": "overrides", "steps": "steps", "seeds": "seeds", "episodes_per_seed": "episodes",
+    "success_rate_mean": "success", "success_rate_std": "std", "success_ci_low": "ci low",
+    "success_ci_high": "ci high", "latency_ms_median_mean": "latency ms", "device": "device",
+}
+
+
+def compact(table: pd.DataFrame) -> pd.DataFrame:
+    """The columns a paper or README table shows."""
+    return table[[c for c in COMPACT if c in table]].rename(columns=COMPACT)

@@ -1,45 +1,108 @@
-"""The results store: one CSV row per evaluation, appended atomically."""
+"""The results store: ``results.csv`` (one row per evaluation) and its per-episode companion.
+
+Appending holds an exclusive lock beside the store (several evaluations may append at once) and
+rewrites each file atomically: the existing bytes unchanged, one new line at the end. A file
+that is not a results store of this schema is refused and never rewritten.
+"""
 
 from __future__ import annotations
 
-import os
-import tempfile
+import csv
+import io
+from collections.abc import Sequence
 from pathlib import Path
 
 import pandas as pd
 
 from vita_bench.errors import UsageError
+from vita_bench.fileio import atomic_write, check_writable, locked, remove_stale_temps
+from vita_bench.leaderboard.schema import EPISODE_COLUMNS, RESULT_COLUMNS, EpisodeRow, ResultRow
+
+
+def episodes_path(results: str | Path) -> Path:
+    """``results/results.csv`` -> ``results/results_episodes.csv``."""
+    results = Path(results)
+    return results.with_name(f"{results.stem}_episodes.csv")
+
+
+def _header(path: Path) -> list[str] | None:
+    """The CSV header of ``path``; ``None`` for a missing or empty file."""
+    if path.is_dir():
+        raise UsageError(f"results store {path} is a directory; give a .csv file path")
+    if not path.exists() or path.stat().st_size == 0:
+        return None
+    try:
+        with path.open(newline="") as f:
+            return next(csv.reader(f), None)
+    except (UnicodeDecodeError, csv.Error, OSError) as exc:
+        raise UsageError(f"results store {path} is unreadable ({type(exc).__name__}); it was left untouched") from exc
+
+
+def check_store(path: str | Path, columns: Sequence[str] = RESULT_COLUMNS) -> Path:
+    """Refuse, before any work, a path that is not (and cannot become) a store of ``columns``."""
+    path = Path(path)
+    header = _header(path)
+    if header is not None and header != list(columns):
+        missing = [c for c in columns if c not in header]
+        what = f"lacks the columns {', '.join(missing[:4])}{' ...' if len(missing) > 4 else ''}" if missing \
+            else "has other columns"
+        raise UsageError(f"{path} is not a vita-bench results store of this version ({what}); it was left "
+                         "untouched: give another --results file")
+    return check_writable(path)
+
+
+def _append_lines(path: Path, columns: Sequence[str], rows: Sequence[dict]) -> None:
+    check_store(path, columns)
+    old = path.read_bytes() if path.exists() else b""
+    text = io.StringIO()
+    writer = csv.DictWriter(text, fieldnames=list(columns), lineterminator="\n")
+    if not old:
+        writer.writeheader()
+    elif not old.endswith(b"\n"):
+        text.write("\n")
+    writer.writerows({k: "" if v is None else v for k, v in row.items()} for row in rows)
+    atomic_write(path, lambda tmp: tmp.write_bytes(old + text.getvalue().encode()))
+
+
+def append_result(path: str | Path, row: ResultRow, episodes: Sequence[EpisodeRow] = ()) -> Path:
+    """Append one evaluation (and its episodes) under the store's lock."""
+    path = Path(path)
+    with locked(path):
+        for target in (path, episodes_path(path)):  # every writer holds the lock: any temp file is a dead one's
+            remove_stale_temps(target, older_than=float("inf"))
+        if episodes:
+            _append_lines(episodes_path(path), EPISODE_COLUMNS, [e.__dict__ for e in episodes])
+        _append_lines(path, RESULT_COLUMNS, [row.to_dict()])
+    return path
 
 
 def read_results(path: str | Path) -> pd.DataFrame:
     path = Path(path)
     if not path.exists():
         raise UsageError(f"results store {path} does not exist; run `vita-bench eval` first")
+    check_store(path)
     try:
         return pd.read_csv(path)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
         raise UsageError(f"results store {path} is unreadable ({type(exc).__name__}); it was left untouched") from exc
 
 
-def write_csv_atomic(frame: pd.DataFrame, path: str | Path) -> Path:
-    """Write beside ``path`` and rename over it, so a crash never leaves half a file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        frame.to_csv(tmp, index=False)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+def read_episodes(results: str | Path) -> pd.DataFrame:
+    path = episodes_path(results)
+    if not path.exists():
+        return pd.DataFrame(columns=EPISODE_COLUMNS)
+    check_store(path, EPISODE_COLUMNS)
+    return pd.read_csv(path)
 
 
-def append_result(path: str | Path, row: dict) -> Path:
-    """Append one row; columns new to the store are added, old rows keep theirs empty."""
-    path = Path(path)
-    existing = read_results(path) if path.exists() else None
-    new = pd.DataFrame([row])
-    frame = new if existing is None else pd.concat([existing, new], ignore_index=True)
-    return write_csv_atomic(frame, path)
+def write_table(frame: pd.DataFrame, path: str | Path, fmt: str = "csv") -> Path:
+    """A table (leaderboard, bench) as CSV, Markdown or LaTeX, written atomically."""
+    render = {
+        "csv": lambda: frame.to_csv(index=False),
+        "md": lambda: frame.to_markdown(index=False) + "\n",
+        "tex": lambda: frame.to_latex(index=False, float_format="%.3g", na_rep="-"),
+    }
+    if fmt not in render:
+        raise UsageError(f"unknown table format {fmt!r}; valid: {', '.join(render)}")
+    text = render[fmt]()
+    return atomic_write(path, lambda tmp: tmp.write_text(text))

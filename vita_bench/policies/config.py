@@ -8,6 +8,7 @@ defaults are the paper's hyperparameters. ``presets`` maps a preset name to fiel
 from __future__ import annotations
 
 import dataclasses
+import json
 import typing
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -37,6 +38,47 @@ class PolicyConfig:
     """Width of the state MLP encoder (state mode)."""
 
     presets: ClassVar[dict[str, dict[str, Any]]] = {}
+
+    def __post_init__(self) -> None:
+        self.validate()
+
+    def validate(self) -> None:
+        """Refuse a value the policy cannot run with, before any demo or training starts.
+
+        Subclasses extend it (call ``super().validate()``) with :func:`check_choice`,
+        :func:`check_positive` and :func:`check_nonnegative`.
+        """
+        check_choice(self, "optimizer", OPTIMIZER_NAMES)
+        check_choice(self, "eval_crop", ("random", "center"))
+        check_positive(self, "lr", "eps", "state_hidden_dim")
+        check_nonnegative(self, "backbone_lr_scale", "weight_decay", "warmup_steps", "grad_clip_norm")
+        if not 0.0 <= self.ema_max_decay <= 1.0:
+            raise UsageError(f"bad value {self.ema_max_decay!r} for ema_max_decay: expected a number in [0, 1]")
+
+
+OPTIMIZER_NAMES = ("adamw", "adam")
+
+
+def check_choice(config: Any, name: str, valid: tuple[str, ...]) -> None:
+    value = getattr(config, name)
+    if value not in valid:
+        raise UsageError(f"bad value {value!r} for {name}; valid values: {', '.join(valid)}")
+
+
+def _check_each(config: Any, names: tuple[str, ...], ok, expected: str) -> None:
+    for name in names:
+        value = getattr(config, name)
+        values = value if isinstance(value, tuple) else (value,)
+        if not all(ok(v) for v in values):
+            raise UsageError(f"bad value {value!r} for {name}: expected {expected}")
+
+
+def check_positive(config: Any, *names: str) -> None:
+    _check_each(config, names, lambda v: v > 0, "a number > 0")
+
+
+def check_nonnegative(config: Any, *names: str) -> None:
+    _check_each(config, names, lambda v: v >= 0, "a number >= 0")
 
 
 def _coerce(value: str, annotation: Any, key: str) -> Any:
@@ -90,6 +132,15 @@ def build_config(config_class: type, preset: str | None = None, overrides: dict[
             raise UsageError(f"unknown config field {key!r}; valid fields: {', '.join(sorted(fields))}")
         values[key] = _coerce(raw, hints[key], key)
     return config_class(**values)
+
+
+def canonical_overrides(config_class: type, preset: str | None, config) -> tuple[tuple[str, str], ...]:
+    """The fields of ``config`` that differ from the preset's (or the defaults'), as sorted
+    ``(name, JSON value)`` pairs: one spelling for each distinct configuration."""
+    base = dataclasses.asdict(build_config(config_class, preset))
+    resolved = dataclasses.asdict(config)
+    text = {k: v if isinstance(v, str) else json.dumps(v) for k, v in resolved.items()}
+    return tuple((k, text[k]) for k in sorted(resolved) if resolved[k] != base[k])
 
 
 def parse_overrides(pairs: list[str] | None) -> dict[str, str]:

@@ -14,6 +14,7 @@ from vita_bench.datasets.normalization import Normalizer
 from vita_bench.datasets.observation import check_obs_mode, state_stats
 from vita_bench.envs import get_task
 from vita_bench.errors import PluginError, UsageError
+from vita_bench.policies import noise
 from vita_bench.policies.base import Policy, PolicySpec
 from vita_bench.policies.config import build_config
 from vita_bench.policies.registry import load_policy_class
@@ -86,12 +87,17 @@ class PolicyRunner(nn.Module):
         return chunk
 
     @torch.no_grad()
-    def predict_actions(self, obs: dict[str, np.ndarray]) -> np.ndarray:
-        """Unnormalized actions to execute, (B, n_action_steps, action_dim)."""
+    def predict_actions(self, obs: dict[str, np.ndarray], generators: list[torch.Generator] | None = None) -> np.ndarray:
+        """Unnormalized actions to execute, (B, n_action_steps, action_dim).
+
+        ``generators``: one per batch row, the source of that row's inference noise (see
+        :mod:`vita_bench.policies.noise`); ``None`` uses torch's global generator.
+        """
         tensors = self.observation(obs)
         batch_size = len(tensors["state"])
         try:
-            chunk = self.policy.predict_chunk(tensors)
+            with noise.row_streams(generators):
+                chunk = self.policy.predict_chunk(tensors)
         except PluginError:
             raise
         except Exception as exc:

@@ -1,69 +1,148 @@
-"""Checkpoints: everything needed to rebuild, evaluate or resume a policy, written atomically."""
+"""Checkpoints: a typed, versioned record of a run's weights, optimizer, RNG and identity.
+
+A checkpoint file is ``torch.save`` of :meth:`Checkpoint.to_payload` (plain dicts, lists and
+tensors, so ``torch.load(weights_only=True)`` reads it). It holds the :class:`RunSpec` it was trained
+for, the resolved policy config, the normalization statistics of its demo set and the fingerprint
+of that set, and, for resuming, the optimizer, schedule, EMA and RNG states.
+"""
 
 from __future__ import annotations
 
 import dataclasses
-import os
-import tempfile
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import torch
 
+from vita_bench import __version__
 from vita_bench.errors import UsageError
+from vita_bench.fileio import atomic_write
 from vita_bench.policies.registry import load_policy_class
 from vita_bench.policies.runner import PolicyRunner, make_policy_spec
+from vita_bench.runspec import RunSpec
 
-FORMAT_VERSION = 1
-
-
-def save_checkpoint(path: str | Path, payload: dict) -> Path:
-    """``torch.save`` to a temporary file beside ``path``, then rename over it."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    os.close(fd)
-    try:
-        torch.save({"format_version": FORMAT_VERSION, **payload}, tmp)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+FORMAT_VERSION = 2
+"""Bumped whenever the payload changes; other versions are refused, not guessed at."""
 
 
-def load_checkpoint(path: str | Path) -> dict:
-    path = Path(path)
-    if not path.is_file():
-        raise UsageError(f"checkpoint {path} does not exist")
-    try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as exc:  # truncated zip, pickle error, wrong file type...
-        raise UsageError(f"checkpoint {path} is corrupt or not a vita-bench checkpoint ({type(exc).__name__})") from exc
-    missing = {"policy", "config", "task", "obs_mode", "stats", "model"} - set(ckpt if isinstance(ckpt, dict) else ())
-    if missing:
-        raise UsageError(f"checkpoint {path} is not a vita-bench checkpoint (missing {', '.join(sorted(missing))})")
-    return ckpt
+@dataclass
+class Checkpoint:
+    run: RunSpec
+    config: dict[str, Any]
+    """The resolved policy config (``dataclasses.asdict``)."""
+    stats: dict
+    """Normalization statistics the policy was trained with."""
+    model: dict[str, torch.Tensor]
+    step: int
+    demo_fingerprint: str | None = None
+    ema: dict | None = None
+    optimizer: dict | None = None
+    scheduler: dict | None = None
+    rng: dict[str, Any] = field(default_factory=dict)
+    """``torch`` (CPU generator state) and ``cuda`` (one state per device) at ``step``."""
+    best_success: float | None = None
+    """Best periodic evaluation success rate so far, with its episode count and step."""
+    best_episodes: int = 0
+    best_step: int | None = None
+    periodic_eval: dict[str, int] | None = None
+    """The periodic evaluation protocol: ``every``, ``episodes``, ``eval_seed``."""
+    vita_bench_version: str = __version__
+
+    def to_payload(self) -> dict[str, Any]:
+        payload = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        payload["run"] = self.run.to_dict()
+        return {"format_version": FORMAT_VERSION, **payload}
+
+    @classmethod
+    def from_payload(cls, payload: Any, path: Path) -> "Checkpoint":
+        if not isinstance(payload, dict) or "format_version" not in payload:
+            raise UsageError(f"checkpoint {path} is not a vita-bench checkpoint (no format_version)")
+        version = payload["format_version"]
+        if version != FORMAT_VERSION:
+            age = "newer" if isinstance(version, int) and version > FORMAT_VERSION else "older"
+            raise UsageError(f"checkpoint {path} has format version {version!r} ({age}); this vita-bench "
+                             f"{__version__} reads version {FORMAT_VERSION}: retrain it or use the matching vita-bench")
+        names = {f.name for f in dataclasses.fields(cls)}
+        required = {f.name for f in dataclasses.fields(cls)
+                    if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING}
+        missing = required - set(payload)
+        if missing:
+            raise UsageError(f"checkpoint {path} is incomplete (missing {', '.join(sorted(missing))})")
+        values = {k: v for k, v in payload.items() if k in names}
+        try:
+            values["run"] = RunSpec.from_dict(payload["run"]) if isinstance(payload["run"], dict) else payload["run"]
+        except UsageError as exc:
+            raise UsageError(f"checkpoint {path} holds a {exc}") from exc
+        ckpt = cls(**values)
+        ckpt._check_types(path)
+        ckpt.path = path
+        return ckpt
+
+    def _check_types(self, path: Path) -> None:
+        expected = {"run": RunSpec, "config": dict, "stats": dict, "model": dict, "step": int, "rng": dict}
+        for name, kind in expected.items():
+            if not isinstance(getattr(self, name), kind):
+                raise UsageError(f"checkpoint {path} is malformed: {name} is a {type(getattr(self, name)).__name__}, "
+                                 f"expected {kind.__name__}")
+        if self.config.get("variant", "default") != self.run.variant:
+            raise UsageError(f"checkpoint {path} is malformed: its config and run identity disagree on the variant")
+
+    def save(self, path: str | Path) -> Path:
+        """Written to a temporary file beside ``path``, then renamed over it."""
+        def write(tmp: Path) -> None:
+            try:
+                torch.save(self.to_payload(), tmp)
+            except RuntimeError as exc:  # torch reports a full disk as "unexpected pos ..."
+                raise OSError(f"torch.save failed ({str(exc).splitlines()[0]}); is the disk full?") from exc
+
+        return atomic_write(path, write)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "Checkpoint":
+        path = Path(path)
+        if path.is_dir():
+            raise UsageError(f"checkpoint {path} is a directory; give a .pt file (e.g. {path / 'last.pt'})")
+        if not path.is_file():
+            raise UsageError(f"checkpoint {path} does not exist")
+        try:
+            payload = torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as exc:  # truncated zip, pickle error, wrong file type...
+            raise UsageError(f"checkpoint {path} is corrupt or not a vita-bench checkpoint ({type(exc).__name__})") from exc
+        return cls.from_payload(payload, path)
+
+    def weights(self, use_ema: bool = True) -> dict[str, torch.Tensor]:
+        if use_ema and self.ema:
+            return self.ema["model"]
+        return self.model
+
+    def build_runner(self, use_ema: bool = True) -> PolicyRunner:
+        """The checkpoint's policy with its weights (EMA weights when present and ``use_ema``)."""
+        where = f"checkpoint {getattr(self, 'path', '(in memory)')}"
+        policy_class = load_policy_class(self.run.policy)
+        config = config_from_dict(policy_class.config_class, self.config, where)
+        spec = make_policy_spec(self.run.task, self.run.obs_mode)
+        try:
+            runner = PolicyRunner(policy_class(config, spec), self.stats)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise UsageError(f"{where} has malformed normalization stats for task {self.run.task!r} "
+                             f"({type(exc).__name__}: {exc})") from exc
+        try:
+            runner.load_state_dict(self.weights(use_ema))
+        except (RuntimeError, KeyError, TypeError) as exc:
+            raise UsageError(f"{where}: its weights do not fit policy {self.run.policy!r} "
+                             f"({str(exc).splitlines()[0]})") from exc
+        return runner.eval()
 
 
-def config_to_dict(config) -> dict:
-    return dataclasses.asdict(config)
-
-
-def config_from_dict(config_class: type, values: dict):
+def config_from_dict(config_class: type, values: dict, where: str = "checkpoint"):
+    """The config dataclass from a checkpoint's dict (tuples were saved as lists)."""
     fields = {f.name for f in dataclasses.fields(config_class)}
-    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items() if k in fields}
-    return config_class(**kwargs)
-
-
-def runner_from_checkpoint(ckpt: dict, use_ema: bool = True) -> PolicyRunner:
-    """Rebuild the policy of a checkpoint (EMA weights when present and ``use_ema``)."""
-    policy_class = load_policy_class(ckpt["policy"])
-    config = config_from_dict(policy_class.config_class, ckpt["config"])
-    spec = make_policy_spec(ckpt["task"], ckpt["obs_mode"])
-    runner = PolicyRunner(policy_class(config, spec), ckpt["stats"])
-    weights = ckpt["ema"]["model"] if use_ema and ckpt.get("ema") else ckpt["model"]
+    unknown = set(values) - fields
+    if unknown:
+        raise UsageError(f"{where} has config fields {config_class.__name__} does not know: {', '.join(sorted(unknown))}")
+    kwargs = {k: tuple(v) if isinstance(v, list) else v for k, v in values.items()}
     try:
-        runner.load_state_dict(weights)
-    except RuntimeError as exc:
-        raise UsageError(f"checkpoint weights do not fit policy {ckpt['policy']!r}: {str(exc).splitlines()[0]}") from exc
-    return runner.eval()
+        return config_class(**kwargs)
+    except (TypeError, UsageError) as exc:
+        raise UsageError(f"{where} has a config that does not fit {config_class.__name__}: {exc}") from exc

@@ -6,7 +6,6 @@ import math
 
 import torch
 
-from vita_bench.errors import UsageError
 from vita_bench.policies.base import Policy
 
 OPTIMIZERS = {"adamw": torch.optim.AdamW, "adam": torch.optim.Adam}
@@ -14,8 +13,6 @@ OPTIMIZERS = {"adamw": torch.optim.AdamW, "adam": torch.optim.Adam}
 
 def make_optimizer(policy: Policy) -> torch.optim.Optimizer:
     cfg = policy.config
-    if cfg.optimizer not in OPTIMIZERS:
-        raise UsageError(f"unknown optimizer {cfg.optimizer!r}; valid: {', '.join(OPTIMIZERS)}")
     groups = policy.parameter_groups(cfg.lr)
     # foreach: one fused kernel per parameter group instead of a Python loop over tensors (PyTorch
     # only picks it by itself on CUDA); a large share of a small policy's CPU step otherwise.

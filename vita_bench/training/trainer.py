@@ -3,53 +3,59 @@
 A run lives in one directory: ``last.pt`` (written every ``checkpoint_every`` steps and at the
 end; a run restarted with the same directory resumes from it), ``best.pt`` (the EMA weights with
 the best periodic evaluation) and ``train_log.csv``.
+
+A resumed run is the run it would have been: batches are a function of (seed, step), the torch
+RNG state is saved in every checkpoint, and periodic evaluations run under a forked RNG (their
+own per-episode noise streams), so they never touch the training stream.
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import random
 import time
-from dataclasses import asdict, dataclass
+from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import torch
-from vita_bench.progress import progress_bar
 
-from vita_bench import __version__
 from vita_bench.datasets.sampler import WindowSampler
 from vita_bench.datasets.store import EpisodeStore
 from vita_bench.errors import PluginError, UsageError
-from vita_bench.evaluation.rollout import run_episodes
+from vita_bench.fileio import atomic_write, check_writable, locked, remove_stale_temps
 from vita_bench.policies.runner import PolicyRunner, build_runner
-from vita_bench.training.checkpoint import config_to_dict, load_checkpoint, save_checkpoint
+from vita_bench.progress import progress_bar
+from vita_bench.runspec import RunSpec
+from vita_bench.training.checkpoint import Checkpoint
 from vita_bench.training.ema import EMA
 from vita_bench.training.schedule import make_optimizer, warmup_cosine
 
+LOG_COLUMNS = ["step", "loss", "lr", "steps_per_s", "eval_success", "terms"]
+
+PeriodicEval = Callable[[PolicyRunner], tuple[float, int]]
+"""A policy runner -> (success rate, episodes): the periodic evaluation the caller chose."""
+
 
 @dataclass
-class TrainConfig:
-    steps: int = 3000
-    batch_size: int = 128
+class TrainOptions:
+    """How a run is trained and watched; what it trains is its :class:`RunSpec`."""
+
     eval_every: int = 200
     """Online evaluation period in steps (the paper: 200); 0 turns it off."""
     eval_episodes: int = 50
-    eval_envs: int = 25
     eval_seed: int = 100_000
-    """Evaluation episode k uses seed eval_seed + k (demos use seeds from 0 up)."""
-    seed: int = 42
     checkpoint_every: int = 500
     log_every: int = 50
-    vectorization: str = "async"
 
-    def validate(self) -> "TrainConfig":
-        for name in ("steps", "batch_size", "eval_episodes", "eval_envs", "checkpoint_every", "log_every"):
+    def __post_init__(self) -> None:
+        for name in ("eval_episodes", "checkpoint_every", "log_every"):
             if getattr(self, name) < 1:
                 raise UsageError(f"{name} must be at least 1, got {getattr(self, name)}")
         if self.eval_every < 0:
             raise UsageError(f"eval_every must be >= 0, got {self.eval_every}")
-        return self
 
 
 @dataclass
@@ -59,6 +65,9 @@ class TrainResult:
     best: Path | None
     best_success: float | None
     steps: int
+    """The step the run's weights are at."""
+    trained: int
+    """Steps this call trained (0 when the run was already complete)."""
     seconds: float
 
 
@@ -68,102 +77,140 @@ def seed_everything(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def evaluate_runner(runner: PolicyRunner, task: str, cfg: TrainConfig, progress: bool):
-    torch.manual_seed(cfg.eval_seed)  # the same crops and noise at every evaluation
-    return run_episodes(
-        runner.predict_actions, task, runner.spec.obs_mode, cfg.eval_episodes, cfg.eval_seed,
-        num_envs=cfg.eval_envs, vectorization=cfg.vectorization, progress=progress,
-    )
+def _rng_state(device: torch.device) -> dict:
+    state = {"torch": torch.get_rng_state()}
+    if device.type == "cuda":
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    return state
+
+
+def _set_rng_state(state: dict, device: torch.device) -> None:
+    if "torch" in state:
+        torch.set_rng_state(state["torch"])
+    if device.type == "cuda" and state.get("cuda"):
+        torch.cuda.set_rng_state_all(state["cuda"])
+
+
+def check_resumable(ckpt: Checkpoint, spec: RunSpec, config: dict, store_fingerprint: str, stats: dict,
+                    run_dir: Path) -> None:
+    """Refuse, with one line, to continue a checkpoint under another run, config or demo set."""
+    if ckpt.run != spec:
+        raise UsageError(spec.mismatch(ckpt.run, f"{run_dir}/last.pt"))
+    if ckpt.config != config:
+        raise UsageError(f"{run_dir}/last.pt was trained with another policy config (the defaults changed?); "
+                         "pick another --run-dir")
+    if ckpt.demo_fingerprint != store_fingerprint or ckpt.stats != stats:
+        raise UsageError(f"{run_dir}/last.pt was trained on another demo set (fingerprint {ckpt.demo_fingerprint}, "
+                         f"this store {store_fingerprint}); resuming would mix data and normalization")
+
+
+def _cut_log(log_path: Path, step: int) -> None:
+    """Keep the log rows up to ``step``: a killed run's rows past its checkpoint are redone."""
+    if not log_path.exists():
+        return
+    with log_path.open(newline="") as f:
+        rows = [r for r in csv.reader(f)][1:]
+    kept = [r for r in rows if r and r[0].isdigit() and int(r[0]) <= step]
+
+    def write(tmp: Path) -> None:
+        with tmp.open("w", newline="") as f:
+            csv.writer(f).writerows([LOG_COLUMNS, *kept])
+
+    atomic_write(log_path, write)
 
 
 def train(
-    policy_name: str,
-    task: str,
-    obs_mode: str,
+    spec: RunSpec,
+    config,
     store: EpisodeStore,
     run_dir: str | Path,
-    cfg: TrainConfig,
-    preset: str | None = None,
-    overrides: dict[str, str] | None = None,
+    options: TrainOptions | None = None,
     device: torch.device = torch.device("cpu"),
+    periodic_eval: PeriodicEval | None = None,
     progress: bool = True,
+    say: Callable[[str], None] = print,
 ) -> TrainResult:
-    cfg.validate()
+    """Train (or resume) the run ``spec`` with policy config ``config`` on ``store``.
+
+    The run directory is locked while it trains: a second process training the same directory is
+    refused with one line instead of interleaving checkpoints.
+    """
     run_dir = Path(run_dir)
-    run_dir.mkdir(parents=True, exist_ok=True)
+    paths = run_dir / "last.pt", run_dir / "best.pt", run_dir / "train_log.csv"
+    for path in paths:
+        check_writable(path)  # before any step, not at the first checkpoint
+    with locked(paths[0], blocking=False):
+        for path in paths:  # under the lock any temporary file is a killed writer's
+            remove_stale_temps(path, older_than=float("inf"))
+        return _train(spec, config, store, run_dir, options or TrainOptions(), device, periodic_eval, progress, say)
+
+
+def _train(spec, config, store, run_dir, options, device, periodic_eval, progress, say) -> TrainResult:
     last_path, best_path, log_path = run_dir / "last.pt", run_dir / "best.pt", run_dir / "train_log.csv"
-    seed_everything(cfg.seed)
+    seed_everything(spec.seed)
 
     stats = store.attrs["stats"]
-    runner = build_runner(policy_name, task, obs_mode, stats, preset, overrides).to(device)
+    fingerprint = store.fingerprint()
+    runner = build_runner(spec.policy, spec.task, spec.obs_mode, stats, config=config).to(device)
     policy = runner.policy
-    pcfg = policy.config
+    config_dict = dataclasses.asdict(config)
     optimizer = make_optimizer(policy)
-    scheduler = warmup_cosine(optimizer, pcfg.warmup_steps, cfg.steps)
-    ema = EMA(runner, pcfg.ema_max_decay) if pcfg.ema else None
-    start, best_success, best_episodes = 0, None, 0
+    scheduler = warmup_cosine(optimizer, config.warmup_steps, spec.steps)
+    ema = EMA(runner, config.ema_max_decay) if config.ema else None
+    start, best = 0, {"best_success": None, "best_episodes": 0, "best_step": None}
+    periodic = ({"every": options.eval_every, "episodes": options.eval_episodes, "eval_seed": options.eval_seed}
+                if options.eval_every and periodic_eval is not None else None)
 
     if last_path.exists():
-        ckpt = load_checkpoint(last_path)
-        if ckpt["policy"] != policy_name or ckpt["config"] != config_to_dict(pcfg) or ckpt["obs_mode"] != obs_mode:
-            raise UsageError(f"{run_dir} holds a run with another policy or config; pick another --run-dir")
-        runner.load_state_dict(ckpt["model"])
-        optimizer.load_state_dict(ckpt["optimizer"])
-        scheduler.load_state_dict(ckpt["scheduler"])
-        if ema is not None and ckpt.get("ema"):
-            ema.load_state_dict(ckpt["ema"])
-        start = int(ckpt["step"])
-        best_success, best_episodes = ckpt.get("best_success"), int(ckpt.get("best_episodes", 0))
-        print(f"resuming {run_dir} from step {start}")
-        if start >= cfg.steps:
-            return TrainResult(run_dir, last_path, best_path if best_path.exists() else None, best_success, start, 0.0)
-        torch.manual_seed(cfg.seed + start)
+        ckpt = Checkpoint.load(last_path)
+        check_resumable(ckpt, spec, config_dict, fingerprint, stats, run_dir)
+        runner.load_state_dict(ckpt.model)
+        optimizer.load_state_dict(ckpt.optimizer)
+        scheduler.load_state_dict(ckpt.scheduler)
+        if ema is not None and ckpt.ema:
+            ema.load_state_dict(ckpt.ema)
+        _set_rng_state(ckpt.rng, device)
+        start = ckpt.step
+        best = {"best_success": ckpt.best_success, "best_episodes": ckpt.best_episodes, "best_step": ckpt.best_step}
+        if start >= spec.steps:
+            say(f"{run_dir} is complete ({start} of {spec.steps} steps): nothing left to train")
+            return TrainResult(run_dir, last_path, best_path if best_path.exists() else None, ckpt.best_success,
+                               start, 0, 0.0)
+        say(f"resuming {run_dir} from step {start} of {spec.steps}")
+    _cut_log(log_path, start)
 
-    def payload(step: int, weights: PolicyRunner) -> dict:
-        return {
-            "policy": policy_name,
-            "config": config_to_dict(pcfg),
-            "preset": preset,
-            "overrides": dict(overrides or {}),
-            "task": task,
-            "obs_mode": obs_mode,
-            "stats": stats,
-            "model": weights.state_dict(),
-            "ema": ema.state_dict() if ema is not None else None,
-            "optimizer": optimizer.state_dict(),
-            "scheduler": scheduler.state_dict(),
-            "step": step,
-            "best_success": best_success,
-            "best_episodes": best_episodes,
-            "train_config": asdict(cfg),
-            "demo_episodes": store.n_episodes,
-            "vita_bench_version": __version__,
-        }
+    def checkpoint(step: int, weights: PolicyRunner, path: Path) -> None:
+        Checkpoint(
+            run=spec, config=config_dict, stats=stats, model=weights.state_dict(), step=step,
+            demo_fingerprint=fingerprint, ema=ema.state_dict() if ema is not None else None,
+            optimizer=optimizer.state_dict(), scheduler=scheduler.state_dict(), rng=_rng_state(device),
+            periodic_eval=periodic, **best,
+        ).save(path)
 
-    sampler = WindowSampler(store, obs_mode, policy.spec.horizon, policy.spec.n_action_steps)
-    batches = sampler.iterate(cfg.batch_size, np.random.default_rng(cfg.seed + start))
+    sampler = WindowSampler(store, spec.obs_mode, policy.spec.horizon, policy.spec.n_action_steps)
+    batches = sampler.iterate(spec.batch_size, spec.seed, start)
     eval_runner = ema.model if ema is not None else runner
     new_log = not log_path.exists()
     log_file = log_path.open("a", newline="")
     log = csv.writer(log_file)
     if new_log:
-        log.writerow(["step", "loss", "lr", "steps_per_s", "eval_success", "terms"])
+        log.writerow(LOG_COLUMNS)
 
     runner.train()
     t0 = time.perf_counter()
     window_t, window_loss = time.perf_counter(), []
-    bar = progress_bar(range(start, cfg.steps), initial=start, total=cfg.steps, desc=f"train {policy_name} {task}",
-               unit="step", disable=not progress)
+    bar = progress_bar(range(start, spec.steps), initial=start, total=spec.steps,
+                       desc=f"train {spec.policy} {spec.task}", unit="step", disable=not progress)
     try:
         for step in bar:
             batch = runner.training_batch(next(batches))
             loss, terms = policy.compute_loss(batch)
             if not torch.isfinite(loss):
-                raise PluginError(f"policy {policy_name!r} produced a non-finite loss at step {step}: {terms}")
+                raise PluginError(f"policy {spec.policy!r} produced a non-finite loss at step {step}: {terms}")
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
-            if pcfg.grad_clip_norm:
-                torch.nn.utils.clip_grad_norm_(policy.parameters(), pcfg.grad_clip_norm)
+            if config.grad_clip_norm:
+                torch.nn.utils.clip_grad_norm_(policy.parameters(), config.grad_clip_norm)
             optimizer.step()
             scheduler.step()
             if ema is not None:
@@ -171,26 +218,28 @@ def train(
             window_loss.append(float(loss.detach()))
             done = step + 1
             eval_success = None
-            if cfg.eval_every and done % cfg.eval_every == 0:
-                result = evaluate_runner(eval_runner, task, cfg, progress=False)
+            if periodic and done % options.eval_every == 0:
+                devices = [device.index or 0] if device.type == "cuda" else []
+                with torch.random.fork_rng(devices=devices):
+                    eval_success, episodes = periodic_eval(eval_runner)
                 runner.train()
-                eval_success = result.success_rate
-                if best_success is None or eval_success > best_success:
-                    best_success, best_episodes = eval_success, result.n
-                    save_checkpoint(best_path, payload(done, eval_runner))
-            if done % cfg.log_every == 0 or eval_success is not None or done == cfg.steps:
+                if best["best_success"] is None or eval_success > best["best_success"]:
+                    best = {"best_success": eval_success, "best_episodes": episodes, "best_step": done}
+                    checkpoint(done, eval_runner, best_path)
+            if done % options.log_every == 0 or eval_success is not None or done == spec.steps:
                 rate = len(window_loss) / max(time.perf_counter() - window_t, 1e-9)
                 mean_loss = float(np.mean(window_loss)) if window_loss else float("nan")
                 log.writerow([done, f"{mean_loss:.6f}", f"{scheduler.get_last_lr()[0]:.3e}", f"{rate:.2f}",
                               "" if eval_success is None else f"{eval_success:.4f}",
                               " ".join(f"{k}={v:.4g}" for k, v in terms.items())])
                 log_file.flush()
-                bar.set_postfix(loss=f"{mean_loss:.4f}", **({"eval": f"{eval_success:.0%}"} if eval_success is not None else {}))
+                bar.set_postfix(loss=f"{mean_loss:.4f}",
+                                **({"eval": f"{eval_success:.0%}"} if eval_success is not None else {}))
                 window_t, window_loss = time.perf_counter(), []
-            if done % cfg.checkpoint_every == 0 or done == cfg.steps:
-                save_checkpoint(last_path, payload(done, runner))
+            if done % options.checkpoint_every == 0 or done == spec.steps:
+                checkpoint(done, runner, last_path)
     finally:
         bar.close()
         log_file.close()
-    return TrainResult(run_dir, last_path, best_path if best_path.exists() else None, best_success,
-                       cfg.steps, time.perf_counter() - t0)
+    return TrainResult(run_dir, last_path, best_path if best_path.exists() else None, best["best_success"],
+                       spec.steps, spec.steps - start, time.perf_counter() - t0)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from vita_bench.policies.config import PolicyConfig
+from vita_bench.policies.config import PolicyConfig, check_choice, check_nonnegative, check_positive
 
 
 @dataclass
@@ -47,3 +47,10 @@ class ACTConfig(PolicyConfig):
             "lr": 1e-4,
         },
     }
+
+    def validate(self) -> None:
+        super().validate()
+        check_choice(self, "activation", ("relu", "gelu", "glu"))
+        check_positive(self, "dim_model", "n_heads", "dim_feedforward", "n_encoder_layers", "n_decoder_layers",
+                       "latent_dim", "n_vae_encoder_layers")
+        check_nonnegative(self, "dropout", "kl_weight")

@@ -20,7 +20,6 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from vita_bench.errors import UsageError
 from vita_bench.policies.act.configuration import ACTConfig
 from vita_bench.policies.base import Policy, PolicySpec
 from vita_bench.policies.common.cache import backbone_param_groups
@@ -158,8 +157,6 @@ class ACTPolicy(Policy):
 
     def __init__(self, config: ACTConfig, spec: PolicySpec):
         super().__init__(config, spec)
-        if config.activation not in ACTIVATIONS:
-            raise UsageError(f"unknown activation {config.activation!r}; valid: {', '.join(ACTIVATIONS)}")
         d, S, D, T = config.dim_model, spec.state_dim, spec.action_dim, spec.horizon
         self.image_mode = spec.obs_mode == "image"
         self.observer = FeatureMapObserver(spec, config) if self.image_mode else StateObserver(spec, config)

@@ -1,8 +1,8 @@
 """Shared observation encoders: ResNet-18 for images, an MLP for low-dimensional state.
 
 The image observer follows the reference code: ResNet-18 with frozen batch-norm statistics, one
-random crop offset per batch (also at evaluation unless ``eval_crop="center"``), ImageNet pixel
-normalization, and either a global-average-pooled 512 vector (concatenated after the state) or a
+random crop offset per batch in training and per episode at evaluation (unless
+``eval_crop="center"``), ImageNet pixel normalization, and either a global-average-pooled 512 vector (concatenated after the state) or a
 3x3 grid of 512-d tokens with a projected state token in front.
 """
 
@@ -17,6 +17,7 @@ from torch import nn
 from torchvision.ops.misc import FrozenBatchNorm2d
 
 from vita_bench.errors import UsageError
+from vita_bench.policies import noise
 from vita_bench.policies.base import PolicySpec
 from vita_bench.policies.config import PolicyConfig
 
@@ -77,11 +78,14 @@ class ImageObserver(nn.Module):
         H, W = image.shape[-2:]
         if (h, w) == (H, W):
             return image
-        if self.training or self.eval_crop == "random":
-            top = int(torch.randint(0, H - h + 1, (1,)))
-            left = int(torch.randint(0, W - w + 1, (1,)))
-        else:
+        if not (self.training or self.eval_crop == "random"):
             top, left = (H - h) // 2, (W - w) // 2
+            return image[..., top : top + h, left : left + w]
+        tops, lefts = noise.randint(H - h + 1, len(image)), noise.randint(W - w + 1, len(image))
+        if tops is not None:  # evaluation: each episode's crops come from its own stream
+            return torch.stack([row[:, t : t + h, l : l + w] for row, t, l in zip(image, tops, lefts)])
+        top = int(torch.randint(0, H - h + 1, (1,)))
+        left = int(torch.randint(0, W - w + 1, (1,)))
         return image[..., top : top + h, left : left + w]
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:

@@ -5,7 +5,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from vita_bench.policies.config import PolicyConfig
+from vita_bench.errors import UsageError
+from vita_bench.policies.config import PolicyConfig, check_choice, check_nonnegative, check_positive
 
 
 @dataclass
@@ -41,3 +42,14 @@ class DPConfig(PolicyConfig):
             "lr": 3e-4,
         },
     }
+
+    def validate(self) -> None:
+        super().validate()
+        check_choice(self, "prediction_type", ("epsilon", "sample"))
+        check_choice(self, "beta_schedule", ("linear", "scaled_linear", "squaredcos_cap_v2"))
+        check_positive(self, "down_dims", "kernel_size", "n_groups", "step_embed_dim", "num_train_timesteps",
+                       "num_inference_steps", "clip_sample_range")
+        check_nonnegative(self, "beta_start", "beta_end")
+        if self.num_inference_steps > self.num_train_timesteps:
+            raise UsageError(f"num_inference_steps ({self.num_inference_steps}) cannot exceed "
+                             f"num_train_timesteps ({self.num_train_timesteps})")

@@ -15,6 +15,7 @@ import torch.nn.functional as F
 from diffusers import DDPMScheduler
 
 from vita_bench.errors import UsageError
+from vita_bench.policies import noise
 from vita_bench.policies.base import Policy, PolicySpec
 from vita_bench.policies.common.cache import WeightCache, backbone_param_groups
 from vita_bench.policies.common.observers import make_observer
@@ -33,8 +34,6 @@ class DPPolicy(Policy):
         if spec.horizon % factor:
             raise UsageError(f"DP's U-Net with {len(config.down_dims)} levels needs a horizon divisible by "
                              f"{factor}, got {spec.horizon}")
-        if config.prediction_type not in ("epsilon", "sample"):
-            raise UsageError(f"unknown prediction_type {config.prediction_type!r}; valid: epsilon, sample")
         self.observer = make_observer(spec, config)
         self.unet = ConditionalUnet1d(spec.action_dim, self.observer.out_dim, config.step_embed_dim,
                                       tuple(config.down_dims), config.kernel_size, config.n_groups)
@@ -68,20 +67,21 @@ class DPPolicy(Policy):
         # Every block's FiLM output for every step in one batched call per block.
         films = self.unet.films(step_emb.repeat_interleave(B, dim=0), features.repeat(K, 1))
         films = [f.view(K, B, -1) for f in films]
-        x = torch.randn(B, self.spec.horizon, self.spec.action_dim, device=features.device, dtype=features.dtype)
+        x = noise.randn(B, self.spec.horizon, self.spec.action_dim, device=features.device, dtype=features.dtype)
+        generators = noise.row_generators(B)  # DDPM step noise per row (diffusers takes a list)
         for k, t in enumerate(timesteps):
             out = self.unet.denoise(x, [f[k] for f in films])
-            x = self.scheduler.step(out, t, x).prev_sample
+            x = self.scheduler.step(out, t, x, generator=generators).prev_sample
         return x
 
     def compute_loss(self, batch):
         actions = batch["action"]
         features = self.encode_observation(batch)
-        noise = torch.randn_like(actions)
+        eps = torch.randn_like(actions)
         steps = torch.randint(0, self.config.num_train_timesteps, (len(actions),), device=actions.device)
-        noisy = self.scheduler.add_noise(actions, noise, steps)
+        noisy = self.scheduler.add_noise(actions, eps, steps)
         pred = self.unet(noisy, steps, features)
-        target = noise if self.config.prediction_type == "epsilon" else actions
+        target = eps if self.config.prediction_type == "epsilon" else actions
         loss = F.mse_loss(pred, target, reduction="none")
         if self.config.mask_loss_for_padding and "action_is_pad" in batch:
             loss = loss * (~batch["action_is_pad"]).unsqueeze(-1)

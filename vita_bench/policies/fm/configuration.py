@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from vita_bench.policies.config import PolicyConfig
+from vita_bench.policies.config import PolicyConfig, check_choice, check_nonnegative, check_positive
 
 VARIANTS = ("transformer", "mlp", "unet", "cross")
 
@@ -47,3 +47,10 @@ class FMConfig(PolicyConfig):
             "lr": 3e-4,
         },
     }
+
+    def validate(self) -> None:
+        super().validate()
+        check_choice(self, "variant", VARIANTS)
+        check_positive(self, "hidden_dim", "num_layers", "num_heads", "mlp_ratio", "time_sinusoid_dim", "euler_steps",
+                       "unet_down_dims", "unet_step_embed_dim", "unet_kernel_size", "unet_groups")
+        check_nonnegative(self, "dropout", "sigma_min")

@@ -20,13 +20,14 @@ import torch.nn.functional as F
 from torch import nn
 
 from vita_bench.errors import UsageError
+from vita_bench.policies import noise
 from vita_bench.policies.base import Policy, PolicySpec
 from vita_bench.policies.common.cache import WeightCache, backbone_param_groups
 from vita_bench.policies.common.layers import TimeEmbedding
 from vita_bench.policies.common.observers import make_observer
 from vita_bench.policies.common.transformer import AdaLNBlock, CrossAttnBlock, MLPAdaLNBlock, init_flow_weights
 from vita_bench.policies.common.unet import ConditionalUnet1d
-from vita_bench.policies.fm.configuration import VARIANTS, FMConfig
+from vita_bench.policies.fm.configuration import FMConfig
 
 
 class FlowTransformer(nn.Module):
@@ -123,8 +124,6 @@ class FMPolicy(Policy):
 
     def __init__(self, config: FMConfig, spec: PolicySpec):
         super().__init__(config, spec)
-        if config.variant not in VARIANTS:
-            raise UsageError(f"unknown FM variant {config.variant!r}; valid variants: {', '.join(VARIANTS)}")
         self.observer = make_observer(spec, config, grid=config.variant == "cross")
         cond_dim = self.observer.out_dim
         if config.variant == "unet":
@@ -159,7 +158,7 @@ class FMPolicy(Policy):
         t_emb = self._time_grid(features.device, features.dtype)  # (K, H), fixed grid t_k = k / K
         cond = features.repeat(K, *([1] * (features.dim() - 1)))  # step-major: row k * B + b
         per_step = split_steps(self.net.contexts(cond, t_emb.repeat_interleave(B, dim=0)), K)
-        z = torch.randn(B, self.spec.horizon, self.spec.action_dim, device=features.device, dtype=features.dtype)
+        z = noise.randn(B, self.spec.horizon, self.spec.action_dim, device=features.device, dtype=features.dtype)
         dt = 1.0 / K
         for k in range(K):
             z = z.add(self.net.step(z, per_step[k]), alpha=dt)

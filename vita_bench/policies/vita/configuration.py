@@ -5,7 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from vita_bench.policies.config import PolicyConfig
+from vita_bench.policies.config import PolicyConfig, check_choice, check_nonnegative, check_positive
+
+VARIANTS = ("mlp", "grid")
 
 
 @dataclass
@@ -53,3 +55,11 @@ class VITAConfig(PolicyConfig):
             "lr": 1e-3,
         },
     }
+
+    def validate(self) -> None:
+        super().validate()
+        check_choice(self, "variant", VARIANTS)
+        check_positive(self, "latent_dim", "flow_layers", "flow_mlp_ratio", "time_sinusoid_dim", "flow_heads",
+                       "encoder_layers", "decoder_blocks", "euler_steps", "contrastive_temperature")
+        check_nonnegative(self, "flow_dropout", "sigma", "fm_weight", "ae_weight", "fld_weight", "flc_weight",
+                          "enc_contrastive_weight", "flow_contrastive_weight", "kl_weight")

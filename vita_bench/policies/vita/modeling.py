@@ -190,8 +190,6 @@ class VITAPolicy(Policy):
 
     def __init__(self, config: VITAConfig, spec: PolicySpec):
         super().__init__(config, spec)
-        if config.variant not in ("mlp", "grid"):
-            raise UsageError(f"unknown VITA variant {config.variant!r}; valid variants: mlp, grid")
         L = config.latent_dim
         self.observer = make_observer(spec, config, grid=config.variant == "grid")
         self.vision_head = nn.Linear(self.observer.out_dim, L)

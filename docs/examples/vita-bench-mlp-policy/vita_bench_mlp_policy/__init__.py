@@ -13,7 +13,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from vita_bench.policies import Policy, PolicyConfig, PolicySpec
+from vita_bench.policies import Policy, PolicyConfig, PolicySpec, check_positive
 from vita_bench.policies.common.observers import make_observer
 
 
@@ -23,6 +23,10 @@ class MLPConfig(PolicyConfig):
     layers: int = 2
 
     presets: ClassVar[dict[str, dict[str, Any]]] = {"cpu": {"hidden_dim": 128, "state_hidden_dim": 128}}
+
+    def validate(self) -> None:  # runs at construction: a bad --set value stops before any work
+        super().validate()
+        check_positive(self, "hidden_dim", "layers")
 
 
 class MLPPolicy(Policy):

@@ -1,0 +1,211 @@
+"""The application layer: from a run's identity to demos, a checkpoint and a results row.
+
+The command line parses flags into a :class:`RunSpec` (through :func:`plan_run`, which validates
+everything before any work starts) and an :class:`EvalProtocol`, then calls
+
+- :func:`ensure_demos`: the run's demo store, generated if missing;
+- :func:`ensure_checkpoint`: the run's complete ``last.pt``, trained (or resumed) if missing;
+- :func:`evaluate`: a typed :class:`EvalResult` for a checkpoint under a protocol;
+- :func:`record`: the result appended to the results store.
+
+Each stage uses exactly the run it is given: a missing checkpoint is trained, never borrowed from
+another run.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from vita_bench.datasets.observation import check_obs_mode
+from vita_bench.datasets.store import EpisodeStore
+from vita_bench.envs import get_task
+from vita_bench.errors import UsageError
+from vita_bench.evaluation.evaluate import EvalResult, evaluate_checkpoint
+from vita_bench.evaluation.rollout import run_episodes
+from vita_bench.leaderboard.results import append_result, check_store
+from vita_bench.policies.config import build_config, canonical_overrides
+from vita_bench.policies.registry import load_policy_class
+from vita_bench.runspec import DemoSpec, EvalProtocol, RunSpec
+from vita_bench.training.checkpoint import Checkpoint
+from vita_bench.training.trainer import TrainOptions, TrainResult, train
+
+Say = Callable[[str], None]
+
+
+@dataclass
+class PlannedRun:
+    """A validated run: its identity, its policy config, and where its demos live."""
+
+    spec: RunSpec
+    config: Any
+    demos_path: Path | None = None
+    """An explicit store (``--demos-path``); ``None``: scripted demos under the data root."""
+    store: EpisodeStore | None = field(default=None, repr=False)
+    """The explicit store, loaded and checked while planning."""
+
+
+@dataclass
+class Execution:
+    """How rollouts run: not part of any identity (results do not depend on it)."""
+
+    envs: int = 1
+    vectorization: str = "async"
+    batch_inference: bool = False
+    device: torch.device = torch.device("cpu")
+    demo_workers: int = 1
+    progress: bool = True
+
+
+def plan_run(
+    task: str,
+    policy: str,
+    obs_mode: str = "image",
+    preset: str | None = None,
+    overrides: dict[str, str] | None = None,
+    seed: int = 42,
+    steps: int | None = None,
+    batch_size: int = 128,
+    demo_episodes: int | None = None,
+    demo_seed: int = 0,
+    demos_path: str | Path | None = None,
+) -> PlannedRun:
+    """Validate every part of a run (task, policy, config values, demo set) and name it."""
+    task_spec = get_task(task)
+    check_obs_mode(obs_mode)
+    config_class = load_policy_class(policy).config_class
+    config = build_config(config_class, preset, overrides)
+    images = obs_mode == "image"
+    store = None
+    if demos_path is not None:
+        store = EpisodeStore.load(demos_path)
+        store.check_fits(task_spec, images)
+        demos = DemoSpec(episodes=store.n_episodes, seed=int(store.attrs.get("seed", 0)), images=images,
+                         store=store.fingerprint())
+    else:
+        demos = DemoSpec(episodes=demo_episodes or task_spec.paper_demos, seed=demo_seed, images=images)
+    spec = RunSpec(
+        task=task, policy=policy, variant=str(getattr(config, "variant", "default")), obs_mode=obs_mode,
+        preset=preset, overrides=canonical_overrides(config_class, preset, config), seed=seed,
+        steps=steps or task_spec.default_train_steps, batch_size=batch_size, demos=demos,
+    )
+    return PlannedRun(spec, config, Path(demos_path) if demos_path is not None else None, store)
+
+
+# -- demos -------------------------------------------------------------------------------------
+def demo_store_path(data_root: str | Path, task: str, demos: DemoSpec) -> Path:
+    """Stores are named by what they hold: ``data/<task>/demos-<n>ep-seed<s>[-state].zarr``."""
+    return Path(data_root) / task / f"demos-{demos.episodes}ep-seed{demos.seed}{'' if demos.images else '-state'}.zarr"
+
+
+def make_demos(task: str, demos: DemoSpec, data_root: str | Path, execution: Execution, say: Say) -> Path:
+    """Generate the scripted demo set ``demos`` and save it under its content name."""
+    from vita_bench.datasets.demos import generate_demos
+    from vita_bench.fileio import check_writable
+
+    path = check_writable(demo_store_path(data_root, task, demos))
+    store, report = generate_demos(task, demos.episodes, seed=demos.seed, with_images=demos.images,
+                                   progress=execution.progress, workers=execution.demo_workers)
+    say(report.summary())
+    return store.save(path)
+
+
+def ensure_demos(run: PlannedRun, data_root: str | Path, execution: Execution, say: Say = print) -> EpisodeStore:
+    """The run's demo store: the explicit one, an existing store that holds the set (an image store
+    serves a state run), or a newly generated one."""
+    if run.store is not None:
+        return run.store
+    spec, task_spec = run.spec, get_task(run.spec.task)
+    with_images = dataclasses.replace(spec.demos, images=True)
+    candidates = [demo_store_path(data_root, spec.task, with_images)]
+    if not spec.demos.images:
+        candidates.append(demo_store_path(data_root, spec.task, spec.demos))
+    for path in candidates:
+        if path.exists():
+            store = EpisodeStore.load(path)
+            store.check_fits(task_spec, spec.demos.images)
+            return store
+    say(f"no demonstrations at {candidates[-1]}: generating {spec.demos.episodes} scripted {spec.task} episodes "
+        f"(seeds from {spec.demos.seed}{', with images' if spec.demos.images else ', state only'})")
+    return EpisodeStore.load(make_demos(spec.task, spec.demos, data_root, execution, say))
+
+
+# -- training ----------------------------------------------------------------------------------
+def run_dir(spec: RunSpec, runs_root: str | Path) -> Path:
+    return Path(runs_root) / spec.task / spec.name
+
+
+def periodic_evaluator(spec: RunSpec, options: TrainOptions, execution: Execution):
+    """The periodic evaluation a training run calls: (success rate, episodes) of a runner."""
+
+    def evaluate_runner(runner) -> tuple[float, int]:
+        result = run_episodes(runner.predict_actions, spec.task, spec.obs_mode, options.eval_episodes,
+                              options.eval_seed, num_envs=execution.envs, vectorization=execution.vectorization,
+                              progress=False, batch_inference=execution.batch_inference)
+        return result.success_rate, result.n
+
+    return evaluate_runner
+
+
+def complete_checkpoint(run: PlannedRun, directory: Path) -> Path | None:
+    """``directory/last.pt`` if it holds this run, fully trained; a foreign run there is refused."""
+    last = directory / "last.pt"
+    if not last.exists():
+        return None
+    ckpt = Checkpoint.load(last)
+    if ckpt.run != run.spec:
+        raise UsageError(run.spec.mismatch(ckpt.run, str(last)))
+    return last if ckpt.step >= run.spec.steps else None
+
+
+def train_run(run: PlannedRun, data_root: str | Path, runs_root: str | Path, options: TrainOptions,
+              execution: Execution, directory: str | Path | None = None, say: Say = print) -> TrainResult:
+    """Train (or resume, or confirm complete) the run, generating its demos if needed."""
+    directory = Path(directory) if directory is not None else run_dir(run.spec, runs_root)
+    store = ensure_demos(run, data_root, execution, say)
+    say(f"training {run.spec.describe()} on {execution.device} -> {directory}")
+    return train(run.spec, run.config, store, directory, options, execution.device,
+                 periodic_eval=periodic_evaluator(run.spec, options, execution) if options.eval_every else None,
+                 progress=execution.progress, say=say)
+
+
+def ensure_checkpoint(run: PlannedRun, data_root: str | Path, runs_root: str | Path, options: TrainOptions,
+                      execution: Execution, directory: str | Path | None = None, say: Say = print) -> Path:
+    """The run's complete ``last.pt``; trains the run (saying so, with its budget) when it has none."""
+    directory = Path(directory) if directory is not None else run_dir(run.spec, runs_root)
+    last = complete_checkpoint(run, directory)
+    if last is not None:
+        return last
+    say(f"run {run.spec.run_id} has no complete checkpoint under {directory}: training it for "
+        f"{run.spec.steps} steps")
+    return train_run(run, data_root, runs_root, options, execution, directory, say).last
+
+
+def checkpoint_of(directory: Path, protocol: EvalProtocol) -> Path:
+    if protocol.checkpoint == "best":
+        best = directory / "best.pt"
+        if not best.exists():
+            raise UsageError(f"{directory} has no best.pt (it is written by periodic evaluation, --eval-every)")
+        return best
+    return directory / "last.pt"
+
+
+# -- evaluation --------------------------------------------------------------------------------
+def evaluate(checkpoint: str | Path, protocol: EvalProtocol, execution: Execution) -> EvalResult:
+    return evaluate_checkpoint(checkpoint, protocol, num_envs=execution.envs, vectorization=execution.vectorization,
+                               batch_inference=execution.batch_inference, device=execution.device,
+                               progress=execution.progress)
+
+
+def record(result: EvalResult, results: str | Path) -> Path:
+    return append_result(results, result.row, result.episodes)
+
+
+def check_results(results: str | Path) -> Path:
+    """Refuse a results path that cannot take a row, before any work."""
+    return check_store(results)

@@ -1,0 +1,153 @@
+"""The identity of an experiment: which run was trained, and under which protocol it was evaluated.
+
+A :class:`RunSpec` names everything that decides a run's weights: task, policy (with its variant,
+preset and canonical overrides), observation mode, seed, step budget, batch size and the demo set.
+Its ``run_id`` (a hash of the canonical form) names the run directory and is stored in the
+checkpoint and in every results row; ``config_id`` is the same hash without the seed, the key the
+leaderboard averages seeds under. An :class:`EvalProtocol` names what decides an evaluation's
+outcome distribution (episodes, seeds, checkpoint, precision); how the rollouts were executed
+(worker count, vectorization, batching) is recorded beside it, since it does not change results.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from dataclasses import dataclass
+from typing import Any
+
+from vita_bench.errors import UsageError
+
+CHECKPOINT_KINDS = ("last", "best", "file")
+PRECISIONS = ("fp32",)
+
+
+def short_hash(value: Any, length: int = 10) -> str:
+    """A stable hex digest of a JSON-serializable value (keys sorted)."""
+    text = json.dumps(value, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:length]
+
+
+@dataclass(frozen=True)
+class DemoSpec:
+    """The demonstration set a run trains on."""
+
+    episodes: int
+    """Successful expert episodes."""
+    seed: int = 0
+    """Seed of the first expert attempt (attempt k runs ``reset(seed=seed + k)``)."""
+    images: bool = True
+    """Whether the run needs camera images (an image store also serves state runs)."""
+    store: str | None = None
+    """Content fingerprint of a store given by path (``--demos-path``); ``None`` for scripted demos
+    that vita-bench generates from ``episodes`` and ``seed``."""
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1:
+            raise UsageError(f"a demo set needs at least 1 episode, got {self.episodes}")
+        if not 0 <= self.seed < 2**32:
+            raise UsageError(f"demo seed must be in [0, 2**32), got {self.seed}")
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """One training run, from demos to leaderboard."""
+
+    task: str
+    policy: str
+    variant: str
+    """The config's ``variant`` (``"default"`` for policies without variants); follows from the
+    preset and overrides, kept as its own field because tables are read by it."""
+    obs_mode: str
+    preset: str | None
+    overrides: tuple[tuple[str, str], ...]
+    """Config fields that differ from the preset's (or the defaults'), sorted, values canonical
+    (``--set lr=1e-3`` and ``--set lr=0.001`` are one run; an override equal to the default is none)."""
+    seed: int
+    steps: int
+    """Total training budget."""
+    batch_size: int
+    demos: DemoSpec
+
+    def __post_init__(self) -> None:
+        if not 0 <= self.seed < 2**32:
+            raise UsageError(f"--seed must be in [0, 2**32), got {self.seed}")
+        if self.steps < 1 or self.batch_size < 1:
+            raise UsageError(f"steps and batch size must be at least 1, got {self.steps} and {self.batch_size}")
+
+    def to_dict(self) -> dict[str, Any]:
+        out = dataclasses.asdict(self)
+        out["overrides"] = [list(pair) for pair in self.overrides]
+        return out
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any]) -> "RunSpec":
+        try:
+            fields = dict(values)
+            fields["overrides"] = tuple(tuple(pair) for pair in fields["overrides"])
+            fields["demos"] = DemoSpec(**fields["demos"])
+            return cls(**fields)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise UsageError(f"malformed run identity ({type(exc).__name__}: {exc})") from exc
+
+    @property
+    def run_id(self) -> str:
+        return short_hash(self.to_dict())
+
+    @property
+    def config_id(self) -> str:
+        """The run's identity without its seed: runs that differ only in the seed share it."""
+        return short_hash({k: v for k, v in self.to_dict().items() if k != "seed"})
+
+    @property
+    def overrides_text(self) -> str:
+        return " ".join(f"{k}={v}" for k, v in self.overrides)
+
+    @property
+    def name(self) -> str:
+        """The run directory's name: readable fields, then the run id."""
+        return f"{self.policy}-{self.obs_mode}-{self.preset or 'paper'}-seed{self.seed}-{self.run_id}"
+
+    def differences(self, other: "RunSpec") -> list[str]:
+        """The fields in which ``other`` names another run."""
+        return [f.name for f in dataclasses.fields(self) if getattr(self, f.name) != getattr(other, f.name)]
+
+    def mismatch(self, other: "RunSpec", where: str) -> str:
+        """One line saying that ``where`` holds ``other`` rather than this run."""
+        return (f"{where} belongs to another run (run {other.run_id}: {other.describe()}; differs in "
+                f"{', '.join(self.differences(other))}); pick another --run-dir")
+
+    def describe(self) -> str:
+        parts = [f"{self.policy} ({self.variant}) on {self.task}", f"{self.obs_mode} obs",
+                 f"preset {self.preset or 'paper'}", f"seed {self.seed}", f"{self.steps} steps of batch {self.batch_size}",
+                 f"{self.demos.episodes} demos"]
+        if self.overrides:
+            parts.append(self.overrides_text)
+        return ", ".join(parts) + f" [run {self.run_id}]"
+
+
+@dataclass(frozen=True)
+class EvalProtocol:
+    """How a checkpoint is evaluated; rows under different protocols are never merged."""
+
+    episodes: int = 50
+    eval_seed: int = 100_000
+    """Episode k runs with seed ``eval_seed + k``."""
+    checkpoint: str = "last"
+    """``last`` (the final weights), ``best`` (the best periodic evaluation) or ``file`` (a path)."""
+    precision: str = "fp32"
+
+    def __post_init__(self) -> None:
+        if self.episodes < 1:
+            raise UsageError(f"--episodes must be at least 1, got {self.episodes}")
+        if not 0 <= self.eval_seed <= 2**32 - self.episodes:
+            raise UsageError(f"--eval-seed must be in [0, 2**32 - episodes], got {self.eval_seed}")
+        if self.checkpoint not in CHECKPOINT_KINDS:
+            raise UsageError(f"unknown checkpoint kind {self.checkpoint!r}; valid: {', '.join(CHECKPOINT_KINDS)}")
+        if self.precision not in PRECISIONS:
+            raise UsageError(f"unknown precision {self.precision!r}; valid: {', '.join(PRECISIONS)}")
+
+    @property
+    def protocol_id(self) -> str:
+        return short_hash(dataclasses.asdict(self), 8)
