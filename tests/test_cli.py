@@ -105,3 +105,26 @@ def test_checkpoint_of_another_policy_or_task_is_refused(workdir, pusht_store_pa
     ckpt = next((workdir / "runs" / "PushT").iterdir()) / "last.pt"
     assert main(["eval", "--policy", "vita", "--task", "Can", "--checkpoint", str(ckpt)]) == 2
     assert "policy for task 'PushT'; --task Can contradicts it" in capsys.readouterr().err
+
+
+def test_progress_in_a_log_file_is_one_line_per_update(capsys):
+    from vita_bench.progress import progress_bar
+
+    bar = progress_bar(range(3), desc="work", mininterval=0)  # pytest's stderr is not a terminal
+    for _ in bar:
+        bar.set_postfix(x=1, refresh=False)
+    bar.close()
+    err = capsys.readouterr().err
+    assert "\r" not in err and len(err.splitlines()) >= 3 and all(line.startswith("work") for line in err.splitlines())
+
+
+def test_devices_auto_and_unavailable():
+    from vita_bench.errors import UsageError
+    from vita_bench.policies.runner import resolve_device
+
+    assert resolve_device("auto").type in ("cuda", "mps", "cpu")
+    if not torch.backends.mps.is_available():
+        with pytest.raises(UsageError, match="MPS backend is not available"):
+            resolve_device("mps")
+    with pytest.raises(UsageError, match="valid devices: auto, cpu, cuda, mps"):
+        resolve_device("tpu")

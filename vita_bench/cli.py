@@ -91,17 +91,7 @@ def cmd_demos(args) -> int:
     demos = DemoSpec(episodes=args.episodes or get_task(args.task).paper_demos, seed=args.seed,
                      images=not args.no_images)
     execution = Execution(demo_workers=args.workers, progress=not args.quiet)
-    if args.out:
-        from vita_bench.datasets.demos import generate_demos
-        from vita_bench.fileio import check_writable
-
-        check_writable(args.out)
-        store, report = generate_demos(args.task, demos.episodes, seed=demos.seed, with_images=demos.images,
-                                       progress=not args.quiet, workers=args.workers)
-        print(report.summary())
-        path = store.save(args.out)
-    else:
-        path = make_demos(args.task, demos, args.data, execution, print)
+    path = make_demos(args.task, demos, args.data, execution, print, args.out)
     print(f"wrote {demos.episodes} episodes to {path}")
     return 0
 

@@ -40,14 +40,13 @@ Say = Callable[[str], None]
 
 @dataclass
 class PlannedRun:
-    """A validated run: its identity, its policy config, and where its demos live."""
+    """A validated run: its identity and its policy config."""
 
     spec: RunSpec
     config: Any
-    demos_path: Path | None = None
-    """An explicit store (``--demos-path``); ``None``: scripted demos under the data root."""
     store: EpisodeStore | None = field(default=None, repr=False)
-    """The explicit store, loaded and checked while planning."""
+    """An explicit store (``--demos-path``), loaded and checked while planning; ``None``: scripted
+    demos under the data root."""
 
 
 @dataclass
@@ -94,7 +93,7 @@ def plan_run(
         preset=preset, overrides=canonical_overrides(config_class, preset, config), seed=seed,
         steps=steps or task_spec.default_train_steps, batch_size=batch_size, demos=demos,
     )
-    return PlannedRun(spec, config, Path(demos_path) if demos_path is not None else None, store)
+    return PlannedRun(spec, config, store)
 
 
 # -- demos -------------------------------------------------------------------------------------
@@ -103,12 +102,13 @@ def demo_store_path(data_root: str | Path, task: str, demos: DemoSpec) -> Path:
     return Path(data_root) / task / f"demos-{demos.episodes}ep-seed{demos.seed}{'' if demos.images else '-state'}.zarr"
 
 
-def make_demos(task: str, demos: DemoSpec, data_root: str | Path, execution: Execution, say: Say) -> Path:
-    """Generate the scripted demo set ``demos`` and save it under its content name."""
+def make_demos(task: str, demos: DemoSpec, data_root: str | Path, execution: Execution, say: Say,
+               path: str | Path | None = None) -> Path:
+    """Generate the scripted demo set ``demos`` and save it (by default under its content name)."""
     from vita_bench.datasets.demos import generate_demos
     from vita_bench.fileio import check_writable
 
-    path = check_writable(demo_store_path(data_root, task, demos))
+    path = check_writable(path or demo_store_path(data_root, task, demos))
     store, report = generate_demos(task, demos.episodes, seed=demos.seed, with_images=demos.images,
                                    progress=execution.progress, workers=execution.demo_workers)
     say(report.summary())

@@ -149,7 +149,7 @@ def generate_demos(
                 if success:
                     episodes.append(episode)
                     bar.update(1)
-                bar.set_postfix(success=f"{len(episodes) / attempts:.0%}")
+                bar.set_postfix(success=f"{len(episodes) / attempts:.0%}", refresh=False)
                 if len(episodes) == n_episodes:
                     break
     finally:

@@ -21,6 +21,7 @@ from vita_bench.argtypes import image_size, whole_number
 from vita_bench.errors import UsageError
 from vita_bench.evaluation.efficiency import (
     count_parameters,
+    device_name,
     latency_threads,
     measure_latency,
     peak_memory_bytes,
@@ -182,7 +183,7 @@ def run_bench(args) -> pd.DataFrame:
     if not rows:
         raise UsageError(f"no variant matches --policies {args.policies!r}; policies: vita, fm, dp, act")
     table = add_ratios(pd.DataFrame(rows))
-    table.insert(0, "device", device.type if device.type == "cpu" else torch.cuda.get_device_name(device))
+    table.insert(0, "device", device_name(device))
     return table
 
 

@@ -37,9 +37,16 @@ class Latency:
     calls: int
 
 
+def device_name(device: torch.device) -> str:
+    """What results rows call a device: the GPU's name on CUDA, else ``cpu`` or ``mps``."""
+    return torch.cuda.get_device_name(device) if device.type == "cuda" else device.type
+
+
 def _sync(device: torch.device) -> None:
     if device.type == "cuda":
         torch.cuda.synchronize(device)
+    elif device.type == "mps":
+        torch.mps.synchronize()
 
 
 @torch.no_grad()
@@ -93,7 +100,7 @@ class _TensorBytes(TorchDispatchMode):
             id(t.untyped_storage()) for t in tree_flatten((args, kwargs))[0] if isinstance(t, torch.Tensor)
         }
         for t in tree_flatten(out)[0]:
-            if isinstance(t, torch.Tensor) and t.device.type == "cpu":
+            if isinstance(t, torch.Tensor) and t.device.type != "cuda":
                 storage = t.untyped_storage()
                 key, nbytes = id(storage), storage.nbytes()
                 if key in self._live or key in inputs or nbytes == 0:
@@ -125,6 +132,7 @@ MEMORY_METHOD = {
     "cuda": "weights + (torch.cuda.max_memory_allocated minus the allocation before the call)",
     "cpu": "weights + peak of tensor storage bytes allocated during the call (TorchDispatchMode)",
 }
+MEMORY_METHOD["mps"] = MEMORY_METHOD["cpu"]  # MPS keeps no peak statistics either
 
 
 def resident_bytes(modules: list[nn.Module] | nn.Module) -> int:

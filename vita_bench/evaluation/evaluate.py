@@ -20,6 +20,7 @@ from vita_bench.errors import PluginError
 from vita_bench.evaluation.efficiency import (
     MEMORY_METHOD,
     count_parameters,
+    device_name,
     latency_threads,
     measure_latency,
     peak_memory_bytes,
@@ -169,7 +170,7 @@ def evaluate_checkpoint(
         latency_threads=eff.latency_threads, peak_infer_mem_bytes=eff.peak_infer_mem_bytes,
         infer_activation_bytes=eff.infer_activation_bytes, peak_infer_mem_bytes_total=eff.peak_infer_mem_bytes_total,
         memory_method=eff.memory_method, params_total=eff.params_total, params_head=eff.params_head,
-        device=device.type if device.type == "cpu" else torch.cuda.get_device_name(device),
+        device=device_name(device),
         fps=spec.fps, **versions(),
     )
     episodes = [

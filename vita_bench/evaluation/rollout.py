@@ -106,6 +106,7 @@ def run_episodes(
         return obs
 
     bar = progress_bar(total=n_episodes, desc=f"eval {task}", unit="ep", disable=not progress)
+    finished_successes = 0
     try:
         obs = assign(np.ones(num_envs, dtype=bool))
         while any(ep is not None for ep in slot_episode):
@@ -127,10 +128,11 @@ def run_episodes(
                     metrics[m][ep] = max(metrics[m][ep], float(info[m][i]))
                 if terminated[i] or truncated[i]:
                     done[i] = True
+                    finished_successes += successes[ep]
                     bar.update(1)
+                    bar.set_postfix(success=f"{finished_successes}/{bar.n}", refresh=False)
             if done.any():
                 obs = assign(done)
-            bar.set_postfix(success=f"{sum(successes)}/{n_episodes}")
     finally:
         bar.close()
         envs.close()

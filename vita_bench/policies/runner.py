@@ -20,13 +20,20 @@ from vita_bench.policies.config import build_config
 from vita_bench.policies.registry import load_policy_class
 
 
+def _mps_available() -> bool:
+    return getattr(torch.backends, "mps", None) is not None and torch.backends.mps.is_available()
+
+
 def resolve_device(device: str) -> torch.device:
+    """``auto`` picks CUDA, then Apple's MPS, then the CPU; a named device must exist here."""
     if device == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
-        raise UsageError(f"unknown device {device!r}; valid devices: auto, cpu, cuda")
+        return torch.device("cuda" if torch.cuda.is_available() else "mps" if _mps_available() else "cpu")
+    if device not in ("cpu", "cuda", "mps") and not device.startswith("cuda:"):
+        raise UsageError(f"unknown device {device!r}; valid devices: auto, cpu, cuda, mps")
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise UsageError("--device cuda was asked for, but CUDA is not available here; use --device auto or cpu")
+    if device == "mps" and not _mps_available():
+        raise UsageError("--device mps was asked for, but Apple's MPS backend is not available here; use --device auto or cpu")
     return torch.device(device)
 
 

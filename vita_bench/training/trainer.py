@@ -233,7 +233,7 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
                               "" if eval_success is None else f"{eval_success:.4f}",
                               " ".join(f"{k}={v:.4g}" for k, v in terms.items())])
                 log_file.flush()
-                bar.set_postfix(loss=f"{mean_loss:.4f}",
+                bar.set_postfix(loss=f"{mean_loss:.4f}", refresh=False,
                                 **({"eval": f"{eval_success:.0%}"} if eval_success is not None else {}))
                 window_t, window_loss = time.perf_counter(), []
             if done % options.checkpoint_every == 0 or done == spec.steps:
