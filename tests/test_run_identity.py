@@ -140,9 +140,16 @@ def test_resumed_run_is_bitwise_the_uninterrupted_run(tmp_path, pusht_store_path
 
 
 def test_periodic_evaluation_leaves_the_training_stream_alone(tmp_path, pusht_store_path):
-    evaluated = pipeline.train_run(_tiny_run(pusht_store_path, 10), tmp_path, tmp_path, OPTIONS, SYNC, tmp_path / "a")
-    silent = pipeline.train_run(_tiny_run(pusht_store_path, 10), tmp_path, tmp_path,
-                                dataclasses.replace(OPTIONS, eval_every=0), SYNC, tmp_path / "b")
+    run = _tiny_run(pusht_store_path, 10)
+
+    def greedy_eval(runner):  # as a plugin that draws torch's global generator at inference
+        torch.rand(1000)
+        return 0.5, 2
+
+    evaluated = trainer.train(run.spec, run.config, run.store, tmp_path / "a", OPTIONS, periodic_eval=greedy_eval,
+                              progress=False)
+    silent = trainer.train(run.spec, run.config, run.store, tmp_path / "b", dataclasses.replace(OPTIONS, eval_every=0),
+                           progress=False)
     a, b = Checkpoint.load(evaluated.last), Checkpoint.load(silent.last)
     assert all(torch.equal(a.model[k], b.model[k]) for k in a.model)
     assert evaluated.best is not None and silent.best is None
