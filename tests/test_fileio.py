@@ -124,7 +124,7 @@ def test_directory_target_and_unwritable_directory_are_usage_errors(tmp_path, mo
         raise OSError(errno.EROFS, os.strerror(errno.EROFS))
 
     monkeypatch.setattr(tempfile, "mkstemp", read_only)
-    with pytest.raises(UsageError, match=f"cannot write .*x.csv: {os.strerror(errno.EROFS)}$"):
+    with pytest.raises(UsageError, match=rf"cannot write .*x.csv: directory .* is not writable \({os.strerror(errno.EROFS)}\)$"):
         fileio.atomic_write(tmp_path / "x.csv", write_text("x"))
 
 

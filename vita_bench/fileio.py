@@ -110,6 +110,19 @@ def _fsync(path: Path) -> None:
 
 
 # -- atomic writes -----------------------------------------------------------------------------
+def _new_temp(path: Path) -> Path:
+    """An empty temporary file beside ``path`` (creating its parent), or one UsageError line."""
+    if path.is_dir():
+        raise UsageError(f"cannot write {path}: it is a directory")
+    _make_parent(path)
+    try:
+        fd, name = tempfile.mkstemp(prefix=temp_prefix(path), suffix=TEMP_SUFFIX, dir=path.parent)
+    except OSError as exc:
+        raise UsageError(f"cannot write {path}: directory {path.parent} is not writable ({_reason(exc)})") from exc
+    os.close(fd)
+    return Path(name)
+
+
 def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path:
     """Write ``path`` atomically: ``write(tmp)`` fills a temporary file beside it, which then replaces it.
 
@@ -120,16 +133,8 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path
     as it was.
     """
     path = Path(path)
-    if path.is_dir():
-        raise UsageError(f"cannot write {path}: it is a directory")
-    _make_parent(path)
+    tmp = _new_temp(path)
     try:
-        fd, name = tempfile.mkstemp(prefix=temp_prefix(path), suffix=TEMP_SUFFIX, dir=path.parent)
-    except OSError as exc:
-        raise _usage_error(path, exc) from exc
-    tmp = Path(name)
-    try:
-        os.close(fd)
         write(tmp)
         os.chmod(tmp, _target_mode(path, 0o666))
         _fsync(tmp)
@@ -286,14 +291,6 @@ def check_writable(path: str | os.PathLike) -> Path:
     file there (permission bits alone say nothing for root, or on a read-only mount).
     """
     path = Path(path)
-    if path.is_dir():
-        raise UsageError(f"cannot write {path}: it is a directory")
-    _make_parent(path)
-    try:
-        fd, name = tempfile.mkstemp(prefix=temp_prefix(path), suffix=TEMP_SUFFIX, dir=path.parent)
-    except OSError as exc:
-        raise UsageError(f"cannot write {path}: directory {path.parent} is not writable ({_reason(exc)})") from exc
-    os.close(fd)
     with contextlib.suppress(OSError):
-        os.unlink(name)
+        os.unlink(_new_temp(path))
     return path
