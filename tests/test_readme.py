@@ -7,26 +7,14 @@ from vita_bench.envs import TASKS
 README = Path(__file__).resolve().parents[1] / "README.md"
 
 
-def task_table_rows() -> dict[str, list[str]]:
+def test_readme_task_table_is_what_vita_bench_tasks_prints(capsys):
+    from vita_bench.cli import main
+
+    assert main(["tasks"]) == 0
+    printed = capsys.readouterr().out.strip().splitlines()
     text = README.read_text().split("## Tasks", 1)[1]
-    rows = {}
-    for line in text.splitlines():
-        cells = [c.strip() for c in line.strip().strip("|").split("|")]
-        if line.startswith("|") and cells[0] in TASKS:
-            rows[cells[0]] = cells
-        elif rows and not line.startswith("|"):
-            break
-    return rows
-
-
-def test_readme_task_table_matches_the_registry():
-    rows = task_table_rows()
-    assert sorted(rows) == sorted(TASKS)
-    for name, (_, _, act, state, env_state, fps, steps, camera, image, demos) in rows.items():
-        spec = TASKS[name]
-        assert (int(act), int(state), int(env_state)) == (spec.action_dim, spec.state_dim, spec.env_state_dim), name
-        assert abs(float(fps) - spec.fps) < 0.01 and int(steps) == spec.max_episode_steps, name
-        assert (camera, image, int(demos)) == (spec.camera, "x".join(map(str, spec.image_size)), spec.paper_demos), name
+    table = [line for line in text.split("\n\n", 2)[1].splitlines() if line.startswith("|")]
+    assert table == printed and len(printed) == 2 + len(TASKS)
 
 
 def test_readme_results_columns_match_the_schema():

@@ -53,16 +53,26 @@ def _train_options(args):
     return TrainOptions(eval_every=args.eval_every, eval_episodes=args.eval_episodes, eval_seed=args.eval_seed)
 
 
-def cmd_tasks(args) -> int:
+TASK_COLUMNS = ["task", "family", "id", "action", "state", "env state", "fps", "steps", "camera", "image",
+                "paper demos", "default budget"]
+
+
+def task_table() -> list[str]:
+    """The registered tasks as a Markdown table (the README's "Tasks" table is this output)."""
+    lines = ["| " + " | ".join(TASK_COLUMNS) + " |", "|" + "---|" * len(TASK_COLUMNS)]
     from vita_bench.envs import TASKS
 
-    print(f"{'task':<14} {'family':<10} {'id':<28} {'act':>4} {'state':>5} {'env':>4} {'fps':>6} {'steps':>5} "
-          f"{'camera':<14} {'image':<8} {'demos':>5}")
     for spec in TASKS.values():
         h, w = spec.image_size
-        print(f"{spec.name:<14} {spec.family:<10} {spec.gym_id:<28} {spec.action_dim:>4} {spec.state_dim:>5} "
-              f"{spec.env_state_dim:>4} {spec.fps:>6.2f} {spec.max_episode_steps:>5} {spec.camera:<14} "
-              f"{f'{h}x{w}':<8} {spec.paper_demos:>5}")
+        cells = [spec.name, spec.family, f"`{spec.gym_id}`", spec.action_dim, spec.state_dim, spec.env_state_dim,
+                 f"{round(spec.fps, 2):g}", spec.max_episode_steps, spec.camera, f"{h}x{w}", spec.paper_demos,
+                 spec.default_train_steps]
+        lines.append("| " + " | ".join(map(str, cells)) + " |")
+    return lines
+
+
+def cmd_tasks(args) -> int:
+    print("\n".join(task_table()))
     return 0
 
 
