@@ -221,6 +221,8 @@ def test_best_checkpoint_is_evaluated_on_request(workdir, pusht_store_path, caps
     assert row.eval_checkpoint == "best" and row.checkpoint.endswith("best.pt") and row.best_success_step in (2, 4)
     assert main(["eval", *vita_state(pusht_store_path, 2, "--eval-every", "0"), "--best"]) == 2
     assert "has no best.pt" in one_error_line(capsys)
+    assert main(["eval", "--checkpoint", row.checkpoint, "--best"]) == 2
+    assert "either --best with the run's flags or --checkpoint FILE" in one_error_line(capsys)
 
 
 @pytest.mark.parametrize("fmt, marker", [("md", "| task"), ("tex", "\\begin{tabular}")])

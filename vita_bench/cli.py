@@ -59,9 +59,9 @@ TASK_COLUMNS = ["task", "family", "id", "action", "state", "env state", "fps", "
 
 def task_table() -> list[str]:
     """The registered tasks as a Markdown table (the README's "Tasks" table is this output)."""
-    lines = ["| " + " | ".join(TASK_COLUMNS) + " |", "|" + "---|" * len(TASK_COLUMNS)]
     from vita_bench.envs import TASKS
 
+    lines = ["| " + " | ".join(TASK_COLUMNS) + " |", "|" + "---|" * len(TASK_COLUMNS)]
     for spec in TASKS.values():
         h, w = spec.image_size
         cells = [spec.name, spec.family, f"`{spec.gym_id}`", spec.action_dim, spec.state_dim, spec.env_state_dim,
@@ -123,6 +123,8 @@ def _checkpoint_to_evaluate(args, protocol, execution) -> Path:
     from vita_bench.training.checkpoint import Checkpoint
 
     if args.checkpoint:
+        if args.best:
+            raise UsageError("--best evaluates a run's best.pt; give either --best with the run's flags or --checkpoint FILE")
         path = Path(args.checkpoint)
         run = Checkpoint.load(path).run
         for flag, given, held in (("--policy", args.policy, run.policy), ("--task", args.task, run.task),
