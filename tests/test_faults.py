@@ -143,6 +143,21 @@ def test_unwritable_results_are_refused_before_any_work(workdir, pusht_store_pat
     assert not (workdir / "runs").exists()  # nothing was trained
 
 
+def test_a_read_only_results_store_can_still_be_read(workdir, pusht_store_path, monkeypatch):
+    import tempfile
+
+    assert main(["eval", *vita_state(pusht_store_path, 4), *QUICK_EVAL]) == 0
+    real = tempfile.mkstemp
+
+    def read_only(*args, dir=None, **kwargs):
+        if dir is not None and Path(dir).name == "results":
+            raise PermissionError(errno.EACCES, "Permission denied", str(dir))
+        return real(*args, dir=dir, **kwargs)
+
+    monkeypatch.setattr("vita_bench.fileio.tempfile.mkstemp", read_only)
+    assert main(["leaderboard", "--out", str(workdir / "board.csv")]) == 0
+
+
 def test_full_disk_during_append_keeps_the_store(workdir, pusht_store_path, capsys, monkeypatch):
     assert main(["eval", *vita_state(pusht_store_path, 4), *QUICK_EVAL]) == 0
     results = workdir / "results" / "results.csv"

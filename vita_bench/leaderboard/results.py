@@ -38,9 +38,8 @@ def _header(path: Path) -> list[str] | None:
         raise UsageError(f"results store {path} is unreadable ({type(exc).__name__}); it was left untouched") from exc
 
 
-def check_store(path: str | Path, columns: Sequence[str] = RESULT_COLUMNS) -> Path:
-    """Refuse, before any work, a path that is not (and cannot become) a store of ``columns``."""
-    path = Path(path)
+def _check_schema(path: Path, columns: Sequence[str]) -> None:
+    """Refuse a file that exists and is not a store of ``columns``."""
     header = _header(path)
     if header is not None and header != list(columns):
         missing = [c for c in columns if c not in header]
@@ -48,11 +47,17 @@ def check_store(path: str | Path, columns: Sequence[str] = RESULT_COLUMNS) -> Pa
             else "has other columns"
         raise UsageError(f"{path} is not a vita-bench results store of this version ({what}); it was left "
                          "untouched: give another --results file")
+
+
+def check_store(path: str | Path, columns: Sequence[str] = RESULT_COLUMNS) -> Path:
+    """Refuse, before any work, a path that is not (and cannot become) a store of ``columns``."""
+    path = Path(path)
+    _check_schema(path, columns)
     return check_writable(path)
 
 
 def _append_lines(path: Path, columns: Sequence[str], rows: Sequence[dict]) -> None:
-    check_store(path, columns)
+    _check_schema(path, columns)  # atomic_write reports an unwritable path itself
     old = path.read_bytes() if path.exists() else b""
     text = io.StringIO()
     writer = csv.DictWriter(text, fieldnames=list(columns), lineterminator="\n")
@@ -80,19 +85,11 @@ def read_results(path: str | Path) -> pd.DataFrame:
     path = Path(path)
     if not path.exists():
         raise UsageError(f"results store {path} does not exist; run `vita-bench eval` first")
-    check_store(path)
+    _check_schema(path, RESULT_COLUMNS)  # reading needs no write access
     try:
         return pd.read_csv(path)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
         raise UsageError(f"results store {path} is unreadable ({type(exc).__name__}); it was left untouched") from exc
-
-
-def read_episodes(results: str | Path) -> pd.DataFrame:
-    path = episodes_path(results)
-    if not path.exists():
-        return pd.DataFrame(columns=EPISODE_COLUMNS)
-    check_store(path, EPISODE_COLUMNS)
-    return pd.read_csv(path)
 
 
 def write_table(frame: pd.DataFrame, path: str | Path, fmt: str = "csv") -> Path:
