@@ -41,7 +41,9 @@ class PolicySpec:
     crop_shape: tuple[int, int] | None = None
     """(h, w) random-crop size the task suggests for its images."""
     horizon: int = 16
+    """Actions per predicted chunk (the paper's 16 for every policy unless its class says otherwise)."""
     n_action_steps: int = 8
+    """Actions of each chunk executed before the next prediction (receding horizon)."""
 
 
 class Policy(nn.Module, ABC):
@@ -55,6 +57,10 @@ class Policy(nn.Module, ABC):
     config_class: ClassVar[type]
     normalization: ClassVar[str] = "mean_std"
     """How state and actions are normalized: ``"mean_std"`` or ``"min_max"`` (to [-1, 1])."""
+    horizon: ClassVar[int] = PolicySpec.horizon
+    """Chunk length this policy is built for; :func:`~vita_bench.policies.runner.make_policy_spec`
+    puts it in the spec (a one-step policy, such as an RL actor, sets 1 and 1)."""
+    n_action_steps: ClassVar[int] = PolicySpec.n_action_steps
 
     def __init__(self, config: Any, spec: PolicySpec):
         super().__init__()

@@ -37,7 +37,8 @@ def resolve_device(device: str) -> torch.device:
     return torch.device(device)
 
 
-def make_policy_spec(task: str, obs_mode: str, horizon: int = 16, n_action_steps: int = 8) -> PolicySpec:
+def make_policy_spec(task: str, obs_mode: str, policy_class: type[Policy] = Policy) -> PolicySpec:
+    """The spec a policy of ``policy_class`` is built with for ``task`` (its chunking from the class)."""
     t = get_task(task)
     check_obs_mode(obs_mode)
     state_dim = t.state_dim + (t.env_state_dim if obs_mode == "state" else 0)
@@ -49,8 +50,8 @@ def make_policy_spec(task: str, obs_mode: str, horizon: int = 16, n_action_steps
         state_dim=state_dim,
         image_shape=image_shape,
         crop_shape=t.policy_crop_shape if obs_mode == "image" else None,
-        horizon=horizon,
-        n_action_steps=n_action_steps,
+        horizon=policy_class.horizon,
+        n_action_steps=policy_class.n_action_steps,
     )
 
 
@@ -126,7 +127,7 @@ def build_runner(
     policy_class = load_policy_class(policy_name)
     if config is None:
         config = build_config(policy_class.config_class, preset, overrides)
-    spec = make_policy_spec(task, obs_mode)
+    spec = make_policy_spec(task, obs_mode, policy_class)
     try:
         policy = policy_class(config, spec)
     except UsageError:
