@@ -7,14 +7,15 @@ import warnings
 
 import gymnasium as gym
 import numpy as np
+import pymunk
 import pytest
 import shapely
 from gymnasium.utils.env_checker import check_env
 
 import vita_bench  # noqa: F401  (registers the tasks)
-from vita_bench.envs.pusht.env import K_P, K_V, SIM_DT, SUBSTEPS, PushTEnv
+from vita_bench.envs.pusht.env import K_P, K_V, KEYPOINTS_LOCAL, SIM_DT, SUBSTEPS, PushTEnv
 from vita_bench.envs.pusht.expert import MAX_STEP, PushTExpert
-from vita_bench.envs.pusht.geometry import GOAL_POSE, WALLS
+from vita_bench.envs.pusht.geometry import CENTER_OF_GRAVITY, GOAL_POSE, WALLS
 from vita_bench.envs.pusht.render import AGENT_COLOR, GOAL_COLOR
 
 ENV_ID = "vita_bench/PushT-v0"
@@ -99,6 +100,41 @@ def test_reset_to_state_is_exact():
     # A state read back from info round-trips.
     obs2, info2 = env.reset(options={"reset_to_state": info["state"]})
     np.testing.assert_allclose(info2["state"], info["state"], atol=1e-4)
+
+
+def test_legacy_reset_to_state_follows_gym_pusht_order():
+    """gym-pusht sets the block's position, then its angle (a turn about the centre of gravity),
+    then takes one physics step; its keypoints are the local vertices rotated plus the origin."""
+    env = make(False)
+    state = [123.0, 321.0, 200.5, 310.25, -1.0]
+    _, info = env.reset(options={"reset_to_state": state, "legacy": True})
+    x, y, angle = env.unwrapped.block_pose()
+    cog = np.array(CENTER_OF_GRAVITY)
+    c, s = math.cos(state[4]), math.sin(state[4])
+    origin = np.array(state[2:4]) + cog - np.array([c * cog[0] - s * cog[1], s * cog[0] + c * cog[1]])
+    assert (x, y) == pytest.approx(tuple(origin), abs=1e-9) and angle == pytest.approx(state[4], abs=1e-12)
+    assert np.hypot(*(origin - state[2:4])) > 30  # the two orders really differ at this angle
+    keypoints = [np.array(pymunk.Vec2d(*v).rotated(angle)) + origin for v in KEYPOINTS_LOCAL]
+    np.testing.assert_allclose(env.unwrapped.block_keypoints(), keypoints, atol=1e-9)
+    # at angle 0 the orders agree; the default order puts the origin exactly at state[2:4]
+    _, legacy0 = env.reset(options={"reset_to_state": [*state[:4], 0.0], "legacy": True})
+    _, default0 = env.reset(options={"reset_to_state": [*state[:4], 0.0]})
+    np.testing.assert_array_equal(legacy0["state"], default0["state"])
+    # gym-pusht's extra physics step starts resolving an overlap (agent on the block), which
+    # shows in the next step even though the pose is the same
+    on_block = [200.0, 330.0, 200.0, 300.0, 0.0]
+    push = np.array(on_block[:2], np.float32)
+    after = []
+    for legacy in (True, False):
+        _, info = env.reset(options={"reset_to_state": on_block, "legacy": legacy})
+        np.testing.assert_array_equal(info["state"], np.float32(on_block))
+        after.append(env.step(push)[4]["state"])
+    assert abs(after[0][3] - after[1][3]) > 0.1
+    for bad in ("yes", 1):
+        with pytest.raises(ValueError, match="PushT option legacy must be True or False"):
+            env.reset(options={"reset_to_state": state, "legacy": bad})
+    with pytest.raises(ValueError, match="legacy applies to reset_to_state only"):
+        env.reset(seed=0, options={"legacy": True})
 
 
 def test_goal_pose_covers_goal_and_succeeds():

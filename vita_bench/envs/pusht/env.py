@@ -70,9 +70,10 @@ class PushTEnv(gym.Env):
     Observation: ``agent_pos`` (2,), ``environment_state`` (16,) = the block's 8 rectangle
     vertices, and (unless ``render_pixels=False``) ``pixels["top"]``, a top-down image.
     Action: the agent's target position in workspace pixels. ``info["state"]`` is
-    ``[agent_x, agent_y, block_x, block_y, block_angle mod 2 pi]``, accepted back by
-    ``reset(options={"reset_to_state": state})``. A NaN/inf or wrongly shaped action or
-    ``reset_to_state`` raises ``ValueError`` (:mod:`vita_bench.envs.validation`).
+    ``[agent_x, agent_y, block_x, block_y, block_angle mod 2 pi]`` (block: its body origin),
+    accepted back by ``reset(options={"reset_to_state": state})``; add ``"legacy": True`` to
+    read a state the way gym-pusht does (see :meth:`_set_state`). A NaN/inf or wrongly shaped
+    action or ``reset_to_state`` raises ``ValueError`` (:mod:`vita_bench.envs.validation`).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": CONTROL_HZ}
@@ -139,13 +140,24 @@ class PushTEnv(gym.Env):
         space.add(agent, disc, block, *shapes)
         self._space, self._agent, self._block = space, agent, block
 
-    def _set_state(self, state: np.ndarray) -> None:
-        """Angle before position: pymunk turns a body about its centre of gravity, so this order
-        puts the body origin exactly at ``state[2:4]`` (Diffusion Policy's non-legacy order)."""
+    def _set_state(self, state: np.ndarray, legacy: bool = False) -> None:
+        """Put the agent and the block at ``state`` in a fresh space.
+
+        pymunk turns a body about its centre of gravity, so the order matters.  By default the
+        angle is set before the position, which puts the block's body origin exactly at
+        ``state[2:4]`` (so ``info["state"]`` round-trips).  ``legacy`` is gym-pusht's order:
+        position first, then the angle (the origin moves by the turn about the centre of
+        gravity), followed by one physics step as gym-pusht takes, which resolves any overlap.
+        """
         self._build_space()
         self._agent.position = (float(state[0]), float(state[1]))
-        self._block.angle = float(state[4])
-        self._block.position = (float(state[2]), float(state[3]))
+        if legacy:
+            self._block.position = (float(state[2]), float(state[3]))
+            self._block.angle = float(state[4])
+            self._space.step(SIM_DT)
+        else:
+            self._block.angle = float(state[4])
+            self._block.position = (float(state[2]), float(state[3]))
 
     # -------------------------------------------------------------- geometry
 
@@ -190,9 +202,14 @@ class PushTEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        state = None if options is None else options.get("reset_to_state")
+        options = {} if options is None else options
+        state, legacy = options.get("reset_to_state"), options.get("legacy", False)
+        if not isinstance(legacy, (bool, np.bool_)):
+            raise ValueError(f"PushT option legacy must be True or False, got {legacy!r}")
         if state is not None:
-            self._set_state(check_vector(state, 5, "reset_to_state", "PushT"))
+            self._set_state(check_vector(state, 5, "reset_to_state", "PushT"), legacy=bool(legacy))
+        elif legacy:
+            raise ValueError("PushT option legacy applies to reset_to_state only; pass both")
         else:
             self._set_state(self._sample_start())
         self._last_action = None

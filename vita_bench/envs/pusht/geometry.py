@@ -33,7 +33,6 @@ TEE_OUTLINE = np.array(
 """The T's boundary as one simple polygon (for drawing and for the expert's contact search)."""
 CENTER_OF_GRAVITY = (0.0, 45.0)
 """Mean of the 8 rectangle vertices = mean of the two rectangles' centroids."""
-TEE_AREA = 120.0 * 30.0 + 30.0 * 90.0
 
 
 def rotation(angle: float) -> np.ndarray:
