@@ -7,7 +7,6 @@ import os
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 import gymnasium as gym  # noqa: E402
-import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 from gymnasium.utils.env_checker import check_env  # noqa: E402
@@ -16,18 +15,18 @@ import vita_bench  # noqa: E402,F401
 from vita_bench.envs import get_task, make_expert  # noqa: E402
 from vita_bench.envs.av_aloha import model as mdl  # noqa: E402
 from vita_bench.envs.av_aloha.env import (  # noqa: E402
+    ARM,
+    CAMERA,
+    GRIPPER,
     CubeTransferEnv,
     HookPackageEnv,
     PourTestTubeEnv,
     SlotInsertionEnv,
     ThreadNeedleEnv,
+    rest_action,
 )
-from vita_bench.envs.av_aloha.expert import (  # noqa: E402
-    HORIZONTAL_LEFT,
-    HORIZONTAL_RIGHT,
-    TOP_DOWN,
-    SiteIK,
-)
+from vita_bench.envs.av_aloha.expert import ARM_IK, HORIZONTAL_LEFT, HORIZONTAL_RIGHT, TOP_DOWN  # noqa: E402
+from vita_bench.envs.ik import SiteIK  # noqa: E402
 from vita_bench.envs.av_aloha.rules import (  # noqa: E402
     boxes_overlap,
     cube_transfer_stage,
@@ -56,7 +55,7 @@ def test_spec(name):
     assert spec.camera == "zed_cam_left" and spec.image_size == (240, 320)
     assert spec.paper_demos == PAPER_DEMOS[name]
     env = gym.make(spec.gym_id, render_pixels=False)
-    assert env.unwrapped.MAX_REWARD == MAX_STAGE[name]
+    assert env.unwrapped.task.max_stage == MAX_STAGE[name] and env.unwrapped.task.name == name
     assert env.observation_space["environment_state"].shape == (spec.env_state_dim,)
     env.close()
 
@@ -103,15 +102,15 @@ def test_rest_state_and_gripper_mapping():
     env = CubeTransferEnv(render_pixels=False)
     obs, info = env.reset(seed=0)
     s = obs["agent_pos"]
-    np.testing.assert_allclose(s[0:6], mdl.LEFT_POSE, atol=1e-6)
-    np.testing.assert_allclose(s[14:21], mdl.MIDDLE_POSE, atol=1e-6)
-    assert s[6] == pytest.approx(1.0) and s[13] == pytest.approx(1.0)
+    np.testing.assert_allclose(s[ARM["left"]], mdl.LEFT_POSE, atol=1e-6)
+    np.testing.assert_allclose(s[CAMERA], mdl.MIDDLE_POSE, atol=1e-6)
+    assert s[GRIPPER["left"]] == pytest.approx(1.0) and s[GRIPPER["right"]] == pytest.approx(1.0)
     assert info["stage"] == 0 and not info["is_success"] and info["max_reward"] == 4
-    u = env.action_to_ctrl(env.rest_action() * 0 + 0.5)
+    u = env.action_to_ctrl(rest_action() * 0 + 0.5)
     assert u[6] == pytest.approx(0.002 + 0.035 * 0.5)
     assert env.n_ctrl == 3 and CubeTransferEnv(render_pixels=False, fps=25).n_ctrl == 1
     # closing the right gripper on nothing: fingers meet at ~0.17
-    a = env.rest_action()
+    a = rest_action()
     a[13] = 0.0
     for _ in range(4):
         obs, *_ = env.step(a)
@@ -188,25 +187,31 @@ def test_boxes_overlap():
 
 
 # -- stage rules on constructed physical states ------------------------------------------------
+def _set_qpos(env, index, values):
+    """Write ``values`` at the qpos ``index`` through the environment's ``set_state``."""
+    qpos = env.data.qpos.copy()
+    qpos[index] = values
+    env.set_state(qpos)
+
+
 def _place_arm(env, side, pos, R, opening):
     """Put ``side``'s TCP at (pos, R) by IK with fingers at slide position ``opening``."""
-    ik = SiteIK(env.model, [f"{side}_{j}" for j in mdl.ARM_JOINT_NAMES], f"{side}_gripper", mdl.LEFT_POSE,
-                reg=(0, 0, 0, 2e-3, 0, 2e-3))
-    q = ik.solve(np.array(mdl.LEFT_POSE), np.asarray(pos, float), R, iters=200)
+    ik = SiteIK(env.model, [f"{side}_{j}" for j in mdl.ARM_JOINT_NAMES], f"{side}_gripper")
+    q = ik.solve(np.array(mdl.LEFT_POSE), np.asarray(pos, float), R, iters=200, **ARM_IK)
     p, _ = ik.fk(q)
     assert np.linalg.norm(p - pos) < 1e-3
-    env.data.qpos[env._arm_qadr[side]] = q
-    env.data.qpos[env._finger_qadr[side]] = opening
+    _set_qpos(env, env.arm_qadr[side], q)
+    _set_qpos(env, env.finger_qadr[side], opening)
 
 
 def _set_free(env, joint, pos):
     a = env.model.joint(joint).qposadr[0]
-    env.data.qpos[a : a + 7] = [*pos, 1, 0, 0, 0]
+    _set_qpos(env, slice(a, a + 7), [*pos, 1, 0, 0, 0])
 
 
 def _park_arm(env, side):
     """Swing an arm away from the centre of the table."""
-    env.data.qpos[env._arm_qadr[side]] = (0.0, -0.6, 0.3, 0.0, 0.0, 0.0)
+    _set_qpos(env, env.arm_qadr[side], (0.0, -0.6, 0.3, 0.0, 0.0, 0.0))
 
 
 SQUEEZE = lambda half: half + mdl.FINGER_TOUCH_Q - 0.001  # noqa: E731  (1 mm into the object)
@@ -220,27 +225,24 @@ def test_cube_stage_constructed_states():
     # held by the left gripper only (horizontal, pads 6 mm below the centre)
     _park_arm(env, "right")
     _place_arm(env, "left", c + [-0.003, 0, -0.006], HORIZONTAL_LEFT, SQUEEZE(0.015))
-    mujoco.mj_forward(env.model, env.data)
     f = env.contact_facts()
     assert f == {"touch_right": False, "touch_left": True, "on_table": False}
-    env.grasped_right = True
-    assert env._compute_stage() == 4
-    env.grasped_right = False
-    assert env._compute_stage() == 0
+    env.flags["grasped_right"] = True
+    assert env.compute_stage() == 4
+    env.flags["grasped_right"] = False
+    assert env.compute_stage() == 0
     # held by both: the right gripper top-down on the upper part of the cube
     _place_arm(env, "right", c + [0, 0, 0.018], TOP_DOWN["right"], SQUEEZE(0.015))
-    mujoco.mj_forward(env.model, env.data)
     f = env.contact_facts()
     assert f == {"touch_right": True, "touch_left": True, "on_table": False}
-    env.grasped_right = True
-    assert env._compute_stage() == 3
+    env.flags["grasped_right"] = True
+    assert env.compute_stage() == 3
     # on the table, touched by the right only
     _park_arm(env, "left")
     _set_free(env, "cube_joint", [c[0], c[1], -0.0009 - 0.005 - 0.0005])
     _place_arm(env, "right", [c[0], c[1], 0.033], TOP_DOWN["right"], SQUEEZE(0.015))
-    mujoco.mj_forward(env.model, env.data)
     assert env.contact_facts() == {"touch_right": True, "touch_left": False, "on_table": True}
-    assert env._compute_stage() == 1
+    assert env.compute_stage() == 1
     env.close()
 
 
@@ -249,36 +251,32 @@ def test_needle_stage_constructed_states():
     env.reset(seed=0)
     _set_free(env, "wall_joint", [0.0, 0.05, 0.0])
     _park_arm(env, "right")
-    mujoco.mj_forward(env.model, env.data)
     hole = env.data.geom("pin-wall").xpos.copy()
     # needle centred in the hole (tiny offset), held at its left end by the left gripper only
     n = hole + [0.002, 0.0005, 0.0]
     _set_free(env, "needle_joint", n - [0, 0, 0.01])
     _place_arm(env, "left", n + [-0.038, 0, 0.012], TOP_DOWN["left"], SQUEEZE(0.01))
-    mujoco.mj_forward(env.model, env.data)
     f = env.contact_facts()
     assert f["touch_left"] and not f["touch_right"] and not f["on_table"]
     assert f["pin_overlap"] and f["in_wall"]
-    assert not env.threaded
-    assert env._compute_stage() == 4 and env.threaded
+    assert not env.flags["threaded"]
+    assert env.compute_stage() == 4 and env.flags["threaded"]
     # pulled out to the left (|dx| > 6 cm), still held by the left only -> success stage
     n2 = hole + [-0.075, 0.0005, 0.0]
     _set_free(env, "needle_joint", n2 - [0, 0, 0.01])
     _place_arm(env, "left", n2 + [-0.038, 0, 0.012], TOP_DOWN["left"], SQUEEZE(0.01))
-    mujoco.mj_forward(env.model, env.data)
     f = env.contact_facts()
     assert f["touch_left"] and not f["in_wall"] and not f["pin_overlap"]
-    assert env._compute_stage() == 5
+    assert env.compute_stage() == 5
     # the same pose without having been threaded is not a success
-    env.threaded = False
-    assert env._compute_stage() == 0
+    env.flags["threaded"] = False
+    assert env.compute_stage() == 0
     # 4 cm out: still in the wall region
-    env.threaded = True
+    env.flags["threaded"] = True
     n3 = hole + [-0.04, 0.0005, 0.0]
     _set_free(env, "needle_joint", n3 - [0, 0, 0.01])
     _place_arm(env, "left", n3 + [-0.038, 0, 0.012], TOP_DOWN["left"], SQUEEZE(0.01))
-    mujoco.mj_forward(env.model, env.data)
-    assert env.contact_facts()["in_wall"] and env._compute_stage() == 4
+    assert env.contact_facts()["in_wall"] and env.compute_stage() == 4
     env.close()
 
 
@@ -327,26 +325,22 @@ def test_slot_stage_constructed_states():
     env = SlotInsertionEnv(render_pixels=False)
     env.reset(seed=0)
     _set_free(env, "slot_joint", [0.0, 0.12, 0.0])
-    mujoco.mj_forward(env.model, env.data)
     slot = env.data.geom("pin-slot").xpos.copy()
     # stick held in the air by both grippers near its ends
     st = np.array([0.0, -0.05, 0.08])
     _set_free(env, "stick_joint", st - [0, 0, 0.02])
     _place_arm(env, "left", st + [-0.13, 0, 0.016], TOP_DOWN["left"], SQUEEZE(0.013))
     _place_arm(env, "right", st + [0.13, 0, 0.016], TOP_DOWN["right"], SQUEEZE(0.013))
-    mujoco.mj_forward(env.model, env.data)
     f = env.contact_facts()
     assert f["touch_left"] and f["touch_right"] and not f["on_table"] and not f["pin_overlap"]
-    assert env._compute_stage() == 2
+    assert env.compute_stage() == 2
     # stick lying in the channel: inserted
     _park_arm(env, "left")
     _park_arm(env, "right")
     _set_free(env, "stick_joint", [slot[0] + 0.03, slot[1], 0.0])
-    mujoco.mj_forward(env.model, env.data)
-    assert env.contact_facts()["pin_overlap"] and env._compute_stage() == 4
+    assert env.contact_facts()["pin_overlap"] and env.compute_stage() == 4
     # 2 cm above the channel floor: not yet
     _set_free(env, "stick_joint", [slot[0], slot[1], 0.02])
-    mujoco.mj_forward(env.model, env.data)
     assert not env.contact_facts()["pin_overlap"]
     env.close()
 
@@ -356,17 +350,15 @@ def test_hook_stage_constructed_states():
     env.reset(seed=0)
     _park_arm(env, "left")
     _park_arm(env, "right")
-    mujoco.mj_forward(env.model, env.data)
     hook = env.data.geom("hook").xpos.copy()
     axis = env.data.geom("hook").xmat.reshape(3, 3)[:, 2]
     axis = axis if axis[1] < 0 else -axis
     for out, hooked in ((0.05, True), (0.02, True), (0.11, False)):
         hole = hook + out * axis  # the handle hole 'out' metres along the hook from the wall face
         _set_free(env, "package_joint", hole - [0, 0, 0.11])
-        mujoco.mj_forward(env.model, env.data)
         f = env.contact_facts()
         assert f["pin_overlap"] == hooked, out
-        assert (env._compute_stage() == 4) == hooked
+        assert (env.compute_stage() == 4) == hooked
     env.close()
 
 
@@ -379,14 +371,12 @@ def test_pour_stage_constructed_states():
     _set_free(env, "ball_joint", t1 + [0, 0, -0.04 + 0.015])
     _place_arm(env, "right", t1 + [0.003, 0, 0.055], HORIZONTAL_RIGHT, SQUEEZE(0.0185))
     _place_arm(env, "left", t2 + [-0.003, 0, 0.055], HORIZONTAL_LEFT, SQUEEZE(0.0185))
-    mujoco.mj_forward(env.model, env.data)
     f = env.contact_facts()
     assert f["right_tube1"] and f["left_tube2"] and not f["tube1_on_table"] and not f["tube2_on_table"]
-    assert not f["ball_in_tube2"] and env._compute_stage() == 2
+    assert not f["ball_in_tube2"] and env.compute_stage() == 2
     # the ball inside tube 2: poured
     _set_free(env, "ball_joint", t2 + [0, 0, -0.04 + 0.03])
-    mujoco.mj_forward(env.model, env.data)
-    assert env.contact_facts()["ball_in_tube2"] and env._compute_stage() == 3
+    assert env.contact_facts()["ball_in_tube2"] and env.compute_stage() == 3
     env.close()
 
 
@@ -397,14 +387,14 @@ def test_expert_solves_fixed_seed(name, seed):
     expert = make_expert(name, env, seed=seed)
     obs, info = env.reset(seed=seed)
     expert.reset(obs, info)
-    cam0 = obs["agent_pos"][14:21].copy()
+    cam0 = obs["agent_pos"][CAMERA].copy()
     success, stages, cam_moved = False, [], 0.0
     for _ in range(get_task(name).max_episode_steps):
         action = expert.act(obs, info)
         assert env.action_space.contains(action)
         obs, _, terminated, truncated, info = env.step(action)
         stages.append(info["stage"])
-        cam_moved = max(cam_moved, float(np.abs(obs["agent_pos"][14:21] - cam0).max()))
+        cam_moved = max(cam_moved, float(np.abs(obs["agent_pos"][CAMERA] - cam0).max()))
         if info["is_success"]:
             success = True
         if terminated or truncated:

@@ -75,7 +75,7 @@ def test_success_rule_on_lid_angle(env):
     assert not env.check_success()
     env.set_lid_angle(1.0)
     assert not env.check_success()
-    assert env._obs()["environment_state"][0] == pytest.approx(1.0)
+    assert env.observe()["environment_state"][0] == pytest.approx(1.0)
 
 
 def test_closed_lid_lies_on_the_box(env):

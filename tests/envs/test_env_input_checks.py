@@ -177,29 +177,31 @@ def test_pusht_reset_to_state_is_checked(envs_by_name):
     np.testing.assert_allclose(info["state"], good, rtol=0, atol=1e-4)
 
 
-@pytest.mark.parametrize("name", AV_ALOHA)
-def test_av_aloha_set_state_is_checked(name, envs_by_name):
+@pytest.mark.parametrize("name", [*AV_ALOHA, "CloseBox"])
+def test_mujoco_set_state_is_checked(name, envs_by_name):
     env = envs_by_name(name)
     env.reset(seed=0)
     u = env.unwrapped
-    state, env_state = u.get_state(), u.data.qpos[u._obj_qadr].copy()
+    nq, nv = u.model.nq, u.model.nv
     qpos = u.data.qpos.copy()
-    with pytest.raises(ValueError, match=rf"{name} state contains NaN or inf at indices \[3\]"):
-        u.set_state(_with(state, 3, np.nan))
-    with pytest.raises(ValueError, match=rf"{name} state must have shape \(21,\), got \(20,\)"):
-        u.set_state(state[:20])
-    with pytest.raises(ValueError, match=r"got \(3, 7\)"):
-        u.set_state(state.reshape(3, 7))
-    n = len(env_state)
-    with pytest.raises(ValueError, match=rf"{name} env_state must have shape \({n},\), got \({n + 1},\)"):
-        u.set_state(state, np.zeros(n + 1))
-    with pytest.raises(ValueError, match=rf"{name} env_state contains NaN or inf at indices \[0\]"):
-        u.set_state(state, _with(env_state, 0, np.inf))
-    with pytest.raises(ValueError, match="position contains NaN or inf"):
-        u.place_body(u.OBJECT_JOINTS[0], np.nan, 0.0)
+    with pytest.raises(ValueError, match=rf"{name} qpos contains NaN or inf at indices \[3\]"):
+        u.set_state(_with(qpos, 3, np.nan))
+    with pytest.raises(ValueError, match=rf"{name} qpos must have shape \({nq},\), got \({nq - 1},\)"):
+        u.set_state(qpos[:-1])
+    with pytest.raises(ValueError, match=rf"{name} qvel must have shape \({nv},\), got \({nv + 1},\)"):
+        u.set_state(qpos, np.zeros(nv + 1))
+    with pytest.raises(ValueError, match=rf"{name} qvel contains NaN or inf at indices \[0\]"):
+        u.set_state(qpos, _with(np.zeros(nv), 0, np.inf))
+    if name in AV_ALOHA:
+        with pytest.raises(ValueError, match="position contains NaN or inf"):
+            u.place_body(u.task.object_joints[0], np.nan, 0.0)
     np.testing.assert_array_equal(u.data.qpos, qpos)  # nothing was written
-    u.set_state(state.astype(np.float32), env_state)  # valid: accepted
-    assert np.isfinite(u.data.qpos).all()
+    xpos = u.data.xpos.copy()
+    moved = qpos.copy()
+    moved[0] += 0.1  # the first arm's first joint
+    u.set_state(moved.astype(np.float32))  # valid: accepted, and the kinematics follow
+    np.testing.assert_array_equal(u.data.qpos, moved.astype(np.float32))
+    assert np.abs(u.data.xpos - xpos).max() > 0.01
     assert np.isfinite(env.step(_valid_action(env))[0]["agent_pos"]).all()
 
 

@@ -38,7 +38,6 @@ class TaskSpec:
     """Training budget used when ``vita-bench eval`` has to train a checkpoint itself."""
     crop_shape: tuple[int, int] | None = None
     """Random-crop size for image policies; default 87.5% of each side (PushT: 96 -> 84)."""
-    success_metric: str = "is_success"
     extra_metrics: tuple[str, ...] = ()
     """Per-step ``info`` keys whose episode maximum the evaluator reports (e.g. ``coverage``)."""
     store_info_keys: tuple[str, ...] = ()

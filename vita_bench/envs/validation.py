@@ -1,7 +1,7 @@
 """Input checks shared by every environment: refuse a bad action or state instead of running it.
 
 A NaN, an inf or a wrongly shaped array given to ``step`` or to a state-setting entry point
-(PushT's ``reset(options={"reset_to_state": ...})``, AV-ALOHA's ``set_state``, ...) used to be
+(PushT's ``reset(options={"reset_to_state": ...})``, the MuJoCo tasks' ``set_state``, ...) used to be
 accepted: the physics then carried NaN for the rest of the episode (pymunk), or MuJoCo zeroed every
 control with a BADCTRL warning, and a reshape could turn a (3, 7) batch into one 21-D action.
 These checks raise :class:`ValueError` with one message naming the task, the expected shape and

@@ -3,7 +3,8 @@
 Two ViperX-300s-style arms and a 7-DoF camera arm carrying the stereo pair ``zed_cam_left`` /
 ``zed_cam_right``; 21-D joint state and absolute joint-target actions (see
 :mod:`vita_bench.envs.av_aloha.env`).  Tasks: CubeTransfer, ThreadNeedle (200 paper demos each),
-SlotInsertion, HookPackage, PourTestTube (100 each); scripted experts in
+SlotInsertion, HookPackage, PourTestTube (100 each), defined as data in
+:mod:`vita_bench.envs.av_aloha.tasks`; scripted experts in
 :mod:`vita_bench.envs.av_aloha.expert`, stage rules in :mod:`vita_bench.envs.av_aloha.rules`.
 
 Kinematics, joint ranges, gains, damping, armature, friction loss, masses, gripper mapping,

@@ -17,6 +17,8 @@ import numpy as np
 
 from vita_bench.envs.av_aloha import model as mdl
 from vita_bench.envs.expert import Expert
+from vita_bench.envs.ik import SiteIK
+from vita_bench.envs.rotations import look_at, mat2quat, quat2mat, rot_x, rot_y, slerp
 
 # Top-down TCP orientations (columns = site x, y, z in the world); fingers close along world y.
 TOP_DOWN = {
@@ -27,115 +29,9 @@ HORIZONTAL_LEFT = np.eye(3)  # left gripper pointing along +x, fingers along y
 HORIZONTAL_RIGHT = np.diag([-1.0, -1.0, 1.0])  # right gripper pointing along -x
 
 
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
-
-
-def _rot_err(R: np.ndarray, Rd: np.ndarray) -> np.ndarray:
-    """Orientation error 1/2 sum_k (c_k x d_k) over the columns of current / desired rotation."""
-    return 0.5 * (_cross(R[:, 0], Rd[:, 0]) + _cross(R[:, 1], Rd[:, 1]) + _cross(R[:, 2], Rd[:, 2]))
-
-
-def _spd_solve(H: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Solve a small symmetric positive-definite system (MuJoCo's dense Cholesky: LAPACK's call
-    overhead dominates at this size, and multithreaded BLAS stalls on a busy machine)."""
-    Hc = np.array(H, dtype=np.float64, order="C")
-    mujoco.mju_cholFactor(Hc, 0.0)
-    x = np.zeros(len(b))
-    mujoco.mju_cholSolve(x, Hc, np.ascontiguousarray(b, dtype=np.float64))
-    return x
-
-
-def _mat2quat(R: np.ndarray) -> np.ndarray:
-    q = np.zeros(4)
-    mujoco.mju_mat2Quat(q, np.ascontiguousarray(R).reshape(9))
-    return q
-
-
-def _quat2mat(q: np.ndarray) -> np.ndarray:
-    R = np.zeros(9)
-    mujoco.mju_quat2Mat(R, q / np.linalg.norm(q))
-    return R.reshape(3, 3)
-
-
-def _slerp(q0: np.ndarray, q1: np.ndarray, t: float) -> np.ndarray:
-    d = float(q0 @ q1)
-    if d < 0:
-        q1, d = -q1, -d
-    if d > 0.9995:
-        q = q0 + t * (q1 - q0)
-        return q / np.linalg.norm(q)
-    th = np.arccos(d)
-    return (np.sin((1 - t) * th) * q0 + np.sin(t * th) * q1) / np.sin(th)
-
-
-def look_at(cam_pos: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """World rotation of a MuJoCo camera frame at ``cam_pos`` looking at ``target``, image up ~ +z."""
-    f = target - cam_pos
-    f = f / np.linalg.norm(f)
-    r = _cross(f, np.array([0.0, 0.0, 1.0]))
-    r = r / np.linalg.norm(r)
-    u = _cross(r, f)
-    return np.stack([r, u, -f], axis=1)
-
-
-class SiteIK:
-    """Damped-least-squares IK of one arm's site, on a scratch ``MjData``."""
-
-    def __init__(self, model, joints, site, rest, damping=1e-2, reg=None, rot_weight=0.3):
-        self.m = model
-        self.d = mujoco.MjData(model)
-        self.qadr = np.array([model.joint(j).qposadr[0] for j in joints])
-        self.dadr = np.array([model.joint(j).dofadr[0] for j in joints])
-        self.lo = np.array([model.joint(j).range[0] for j in joints])
-        self.hi = np.array([model.joint(j).range[1] for j in joints])
-        self.site = model.site(site).id
-        self.rest = np.asarray(rest, float)
-        self.lam2 = damping**2
-        self.reg = np.zeros(len(joints)) if reg is None else np.asarray(reg, float)
-        self.rot_w = rot_weight
-        self._jp = np.zeros((3, model.nv))
-        self._jr = np.zeros((3, model.nv))
-
-    def fk(self, q):
-        self.d.qpos[self.qadr] = q
-        mujoco.mj_kinematics(self.m, self.d)
-        return self.d.site_xpos[self.site].copy(), self.d.site_xmat[self.site].reshape(3, 3).copy()
-
-    def solve(self, q0, pos, R, iters=40, tol=(2e-4, 2e-3), polish=10):
-        """Joint solution near ``q0`` for the site pose (pos, R).
-
-        The first iterations are Tikhonov-regularised toward ``rest`` on the joints with a
-        ``reg`` weight (keeps forearm roll / wrist rotate sane through the wrist singularity);
-        the last ``polish`` iterations are plain damped least squares.
-        """
-        q = np.array(q0, float)
-        n = len(q)
-        free = np.ones(n, bool)  # joints not held at a limit (a basic active-set scheme)
-        for it in range(iters + polish):
-            self.d.qpos[self.qadr] = q
-            mujoco.mj_kinematics(self.m, self.d)
-            mujoco.mj_comPos(self.m, self.d)
-            p = self.d.site_xpos[self.site]
-            Rc = self.d.site_xmat[self.site].reshape(3, 3)
-            ep = pos - p
-            er = _rot_err(Rc, R)
-            done = np.linalg.norm(ep) < tol[0] and np.linalg.norm(er) < tol[1]
-            if done and it >= iters:
-                break
-            if done:
-                continue
-            mujoco.mj_jacSite(self.m, self.d, self._jp, self._jr, self.site)
-            J = np.vstack([self._jp[:, self.dadr], self.rot_w * self._jr[:, self.dadr]]) * free
-            e = np.concatenate([ep, self.rot_w * er])
-            sc = 1.0 / max(1.0, np.linalg.norm(e) / 0.05)  # keep steps in the linear range
-            reg = (self.reg if it < iters else 0.0 * self.reg) * free
-            H = J.T @ J + self.lam2 * np.eye(n) + np.diag(reg)
-            dq = _spd_solve(H, J.T @ (sc * e) + reg * (self.rest - q))
-            qn = q + dq
-            free &= ~(((qn <= self.lo) & (dq < 0)) | ((qn >= self.hi) & (dq > 0)))
-            q = np.clip(qn, self.lo, self.hi)
-        return q
+# IK settings: the arms are pulled toward the rest pose on forearm roll and wrist rotate only
+ARM_IK = dict(rest=mdl.LEFT_POSE, reg=(0, 0, 0, 2e-3, 0, 2e-3))
+CAMERA_IK = dict(rest=mdl.MIDDLE_POSE, damping=3e-2, reg=(2e-3, 1e-3, 1e-3, 2e-3, 1e-3, 2e-3, 1e-3), rot_weight=0.5)
 
 
 class AVAlohaExpert(Expert):
@@ -148,15 +44,8 @@ class AVAlohaExpert(Expert):
         super().__init__(env, rng)
         m = env.model
         self.m = m
-        self.ik = {
-            s: SiteIK(m, [f"{s}_{j}" for j in mdl.ARM_JOINT_NAMES], f"{s}_gripper", mdl.LEFT_POSE,
-                      reg=(0, 0, 0, 2e-3, 0, 2e-3))
-            for s in ("left", "right")
-        }
-        self.cam_ik = SiteIK(
-            m, [f"middle_{j}" for j in mdl.CAM_JOINT_NAMES], "middle_zed_camera_center",
-            mdl.MIDDLE_POSE, damping=3e-2, reg=(2e-3, 1e-3, 1e-3, 2e-3, 1e-3, 2e-3, 1e-3), rot_weight=0.5,
-        )
+        self.ik = {s: SiteIK(m, [f"{s}_{j}" for j in mdl.ARM_JOINT_NAMES], f"{s}_gripper") for s in ("left", "right")}
+        self.cam_ik = SiteIK(m, [f"middle_{j}" for j in mdl.CAM_JOINT_NAMES], "middle_zed_camera_center")
         # fixed rotation between the left ZED camera frame and the IK site
         d = mujoco.MjData(m)
         mujoco.mj_kinematics(m, d)
@@ -225,8 +114,8 @@ class AVAlohaExpert(Expert):
                     continue
                 p0, R0 = start[s]
                 p1, R1 = g
-                q = _slerp(_mat2quat(R0), _mat2quat(R1), t)
-                self.pose[s] = (p0 + t * (np.asarray(p1) - p0), _quat2mat(q))
+                q = slerp(mat2quat(R0), mat2quat(R1), t)
+                self.pose[s] = (p0 + t * (np.asarray(p1) - p0), quat2mat(q))
             if focus is not None:
                 self.focus = f0 + t * (np.asarray(focus) - f0)
             yield
@@ -241,10 +130,10 @@ class AVAlohaExpert(Expert):
             pass
         for s in ("left", "right"):
             p, R = self.pose[s]
-            self.q[s] = self.ik[s].solve(self.q[s], p, R)
+            self.q[s] = self.ik[s].solve(self.q[s], p, R, **ARM_IK)
         c = self.focus + self.cam_offset
         Rs = look_at(c, self.focus) @ self._cam_to_site
-        self.qcam = self.cam_ik.solve(self.qcam, c, Rs, iters=20, tol=(2e-3, 1e-2), polish=0)
+        self.qcam = self.cam_ik.solve(self.qcam, c, Rs, iters=20, tol=(2e-3, 1e-2), polish=0, **CAMERA_IK)
         qa = np.concatenate([self.q["left"], self.q["right"], self.qcam])
         a = np.empty(21)
         a[self._act_idx] = qa + self._gravity_ff(qa)
@@ -292,14 +181,6 @@ class CubeTransferExpert(AVAlohaExpert):
         yield from self.wait(S(3), gr=1.0)
         p, R = self.pose["right"]
         yield from self.move(S(6), right=(p + [0.0, 0.0, 0.08], R))
-        while True:
-            yield from self.wait(1)
-
-
-def tilt_y(R: np.ndarray, angle: float) -> np.ndarray:
-    """``R`` rotated about the world y axis by ``angle``."""
-    c, s_ = np.cos(angle), np.sin(angle)
-    return np.array([[c, 0, s_], [0, 1, 0], [-s_, 0, c]]) @ R
 
 
 class ThreadNeedleExpert(AVAlohaExpert):
@@ -328,8 +209,8 @@ class ThreadNeedleExpert(AVAlohaExpert):
     def plan(self):
         u, S = self.u, self.steps
         tilt = u(0.25, 0.4)
-        td_r = tilt_y(TOP_DOWN["right"], tilt)
-        td_l = tilt_y(TOP_DOWN["left"], -tilt)
+        td_r = rot_y(tilt) @ TOP_DOWN["right"]
+        td_l = rot_y(-tilt) @ TOP_DOWN["left"]
         nd = self.needle()
         gdx = self.GRASP_DX + u(-0.003, 0.003)
         dz = 0.012 + u(-0.001, 0.001)
@@ -364,8 +245,6 @@ class ThreadNeedleExpert(AVAlohaExpert):
         # pull out along -x
         p, R = self.pose["left"]
         yield from self.move(S(8), left=(p + [-0.09, 0.0, 0.01], R), focus=self.hole() + [-0.06, 0, 0])
-        while True:
-            yield from self.wait(1)
 
 
 class BimanualExpert(AVAlohaExpert):
@@ -390,8 +269,8 @@ class SlotInsertionExpert(BimanualExpert):
     def plan(self):
         u, S = self.u, self.steps
         tilt = u(0.25, 0.4)
-        td_r = tilt_y(TOP_DOWN["right"], tilt)
-        td_l = tilt_y(TOP_DOWN["left"], -tilt)
+        td_r = rot_y(tilt) @ TOP_DOWN["right"]
+        td_l = rot_y(-tilt) @ TOP_DOWN["left"]
         st = self.stick()
         dx = 0.13 + u(-0.005, 0.005)
         dz = 0.016 + u(-0.002, 0.002)  # TCP above the stick centre (stick top at +0.02)
@@ -410,8 +289,6 @@ class SlotInsertionExpert(BimanualExpert):
         low = np.array([slot[0], slot[1], 0.02 + 0.025])
         yield from self.carry(self.stick, low, [S(5), 3])
         yield from self.carry(self.stick, np.array([slot[0], slot[1], 0.018]), [S(5), 3])
-        while True:
-            yield from self.wait(1)
 
 
 class HookPackageExpert(BimanualExpert):
@@ -453,13 +330,6 @@ class HookPackageExpert(BimanualExpert):
         mid = 0.5 * (start + on)
         yield from self.carry(self.hole, mid, [S(4), 2])
         yield from self.carry(self.hole, on, [S(5), 3])
-        while True:
-            yield from self.wait(1)
-
-
-def rot_x(angle: float) -> np.ndarray:
-    c, s_ = np.cos(angle), np.sin(angle)
-    return np.array([[1, 0, 0], [0, c, -s_], [0, s_, c]])
 
 
 class PourTestTubeExpert(AVAlohaExpert):
@@ -527,9 +397,7 @@ class PourTestTubeExpert(AVAlohaExpert):
         pr, _ = self.pose["right"]
         q = self.q["right"]
         for t in np.linspace(0.2, 1.0, 5):
-            Rt = _quat2mat(_slerp(_mat2quat(R90), _mat2quat(Rf), t))
-            q = self.ik["right"].solve(q, pr, Rt)
+            Rt = quat2mat(slerp(mat2quat(R90), mat2quat(Rf), t))
+            q = self.ik["right"].solve(q, pr, Rt, **ARM_IK)
         self.q["right"] = q
         yield from self.move(1, right=(pr, Rf))
-        while True:
-            yield from self.wait(1)

@@ -24,15 +24,13 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
-import mujoco
 import numpy as np
 from gymnasium import spaces
 
 from vita_bench.envs.closebox.scene import ARM_JOINTS, FINGER_JOINTS, build_model
-from vita_bench.envs.cameras import CameraObservations
+from vita_bench.envs.mujoco_env import MujocoEnv
 from vita_bench.envs.mujoco_log import route_mujoco_warnings
-from vita_bench.envs.validation import check_action, check_scalar
+from vita_bench.envs.validation import check_scalar
 
 route_mujoco_warnings()  # MuJoCo warnings -> warnings.warn, never MUJOCO_LOG.TXT in the cwd
 
@@ -48,10 +46,10 @@ BOX_YAW_RANGE = (-0.3, 0.3)
 ENV_STATE_DIM = 8
 
 
-class CloseBoxEnv(CameraObservations, gym.Env):
+class CloseBoxEnv(MujocoEnv):
     metadata = {"render_modes": ["rgb_array"], "render_fps": FPS}
     default_camera = "head_cam"
-    # all geom groups drawn: Franka's collision meshes are group 3, hidden by MuJoCo by default
+    task_name = "CloseBox"
 
     def __init__(
         self,
@@ -60,13 +58,11 @@ class CloseBoxEnv(CameraObservations, gym.Env):
         cameras: tuple[str, ...] | list[str] = ("head_cam",),
         render_mode: str | None = None,
     ):
-        self.model = build_model()
-        self.data = mujoco.MjData(self.model)
-        m = self.model
-        self._setup_cameras(
-            m, self.data, render_pixels=render_pixels, image_size=image_size, cameras=cameras,
-            render_mode=render_mode,
+        super().__init__(
+            build_model(), n_substeps=N_SUBSTEPS, render_pixels=render_pixels, image_size=image_size,
+            cameras=cameras, render_mode=render_mode,
         )
+        m = self.model
         self._qadr = np.array([m.jnt_qposadr[m.joint(j).id] for j in ARM_JOINTS + FINGER_JOINTS])
         self._lid_qadr = m.jnt_qposadr[m.joint("lid_hinge").id]
         self._box = m.body("box").id
@@ -91,9 +87,9 @@ class CloseBoxEnv(CameraObservations, gym.Env):
 
     def set_lid_angle(self, angle: float) -> None:
         """Set the lid's hinge angle (radians, 0 = closed) and recompute the kinematics."""
-        self.data.qpos[self._lid_qadr] = check_scalar(angle, "lid angle", "CloseBox")
-        self.data.qvel[:] = 0.0
-        mujoco.mj_forward(self.model, self.data)
+        qpos = self.data.qpos.copy()
+        qpos[self._lid_qadr] = check_scalar(angle, "lid angle", self.task_name)
+        self.set_state(qpos)
 
     def check_success(self) -> bool:
         return self.lid_angle < SUCCESS_ANGLE
@@ -101,22 +97,10 @@ class CloseBoxEnv(CameraObservations, gym.Env):
     def flap_pos(self) -> np.ndarray:
         return self.data.site_xpos[self._flap].copy()
 
-    def _obs(self) -> dict[str, Any]:
-        box = self.data.xpos[self._box]
-        return {
-            "agent_pos": self.data.qpos[self._qadr].astype(np.float32),
-            "environment_state": np.array(
-                [self.lid_angle, *box, self.box_yaw, *self.flap_pos()], dtype=np.float32
-            ),
-            **self.pixels_obs(),
-        }
-
-    # -- gymnasium API -------------------------------------------------------------------------
-    def reset(self, *, seed: int | None = None, options: dict | None = None):
-        super().reset(seed=seed)
-        rng = self.np_random
-        m, d = self.model, self.data
-        mujoco.mj_resetData(m, d)
+    # -- MujocoEnv -----------------------------------------------------------------------------
+    def reset_model(self) -> None:
+        """Box pose (a model change: the box has no joint), lid angle and arm pose from the seed."""
+        rng, m, d = self.np_random, self.model, self.data
         x, y = rng.uniform(*BOX_X_RANGE), rng.uniform(*BOX_Y_RANGE)
         self.box_yaw = float(rng.uniform(*BOX_YAW_RANGE))
         m.body_pos[self._box] = [x, y, self._box_pos0[2]]
@@ -127,16 +111,23 @@ class CloseBoxEnv(CameraObservations, gym.Env):
         d.qpos[self._lid_qadr] = rng.uniform(*LID_RANGE)
         d.ctrl[:7] = q
         d.ctrl[7:9] = 0.04
-        mujoco.mj_forward(m, d)
-        return self._obs(), {"is_success": self.check_success()}
+
+    def observe(self) -> dict[str, Any]:
+        box = self.data.xpos[self._box]
+        return {
+            "agent_pos": self.data.qpos[self._qadr].astype(np.float32),
+            "environment_state": np.array(
+                [self.lid_angle, *box, self.box_yaw, *self.flap_pos()], dtype=np.float32
+            ),
+            **self.pixels_obs(),
+        }
+
+    def evaluate(self) -> dict[str, Any]:
+        return {"is_success": self.check_success()}
 
     def step(self, action):
-        action = check_action(action, self.action_space, "CloseBox", dtype=np.float64)
-        action = np.clip(action, self.action_space.low, self.action_space.high)
-        self.data.ctrl[:9] = action
-        mujoco.mj_step(self.model, self.data, nstep=N_SUBSTEPS)
-        success = self.check_success()
-        return self._obs(), float(success), success, False, {"is_success": success}
-
-    def close(self):
-        self.close_renderer()
+        action = np.clip(self.checked_action(action), self.action_space.low, self.action_space.high)
+        self.do_simulation(action)
+        info = self.evaluate()
+        success = info["is_success"]
+        return self.observe(), float(success), success, False, info

@@ -12,29 +12,26 @@ from __future__ import annotations
 import numpy as np
 
 from vita_bench.envs.closebox.env import SUCCESS_ANGLE
-from vita_bench.envs.closebox.ik import SiteIK
-from vita_bench.envs.closebox.scene import LID_HALF_THICK, LID_LENGTH
+from vita_bench.envs.closebox.scene import ARM_JOINTS, LID_HALF_THICK, LID_LENGTH
 from vita_bench.envs.expert import Expert
+from vita_bench.envs.ik import SiteIK
+from vita_bench.envs.rotations import pointing_down
 
 TIP = 0.048  # fingertips below the end_effector site (m)
 FINGER_RADIUS = 0.011
-
-
-def _down(yaw: float) -> np.ndarray:
-    c, s = np.cos(yaw), np.sin(yaw)
-    return np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])
+IK_DAMPING = 0.03
 
 
 class CloseBoxExpert(Expert):
     def __init__(self, env, rng):
         super().__init__(env, rng)
-        self.ik = SiteIK(env.model, "end_effector", n_dof=7, damping=0.03)
+        self.ik = SiteIK(env.model, ARM_JOINTS, "end_effector")
         self._lid = env.model.body("lid").id
 
     def reset(self, obs: dict, info: dict) -> None:
         env = self.env
         self.q = np.array(obs["agent_pos"][:7], dtype=float)
-        self.R = _down(env.box_yaw)
+        self.R = pointing_down(env.box_yaw)
         self.phase = 0
         self.t = 0
         self.r = LID_LENGTH - self.rng.uniform(0.02, 0.045)  # push this far from the hinge
@@ -59,7 +56,7 @@ class CloseBoxExpert(Expert):
         return H + self.r * dirn + offset * normal
 
     def _tip_now(self) -> np.ndarray:
-        pos, R = self.ik.forward(self.q)
+        pos, R = self.ik.fk(self.q)
         return pos + TIP * R[:, 2]
 
     def _goto(self, tip_target: np.ndarray, speed: float) -> float:
@@ -70,7 +67,7 @@ class CloseBoxExpert(Expert):
             delta *= speed / dist
         self.tip = self.tip + delta
         site = self.tip - TIP * self.R[:, 2]
-        self.q = self.ik.solve(self.q, site, self.R, iters=15)
+        self.q = self.ik.solve_dls(self.q, site, self.R, damping=IK_DAMPING, iters=15)
         return dist
 
     def act(self, obs: dict, info: dict) -> np.ndarray:

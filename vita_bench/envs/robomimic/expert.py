@@ -11,24 +11,10 @@ from __future__ import annotations
 import numpy as np
 
 from vita_bench.envs.expert import Expert
+from vita_bench.envs.rotations import pointing_down, rotvec
 
 POS_SCALE = 0.05  # metres per unit action (OSC output_max)
 ROT_SCALE = 0.5  # radians per unit action
-
-
-def _rotvec(R: np.ndarray) -> np.ndarray:
-    """Axis-angle vector of a rotation matrix."""
-    cos = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
-    angle = np.arccos(cos)
-    if angle < 1e-6:
-        return np.zeros(3)
-    axis = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
-    n = np.linalg.norm(axis)
-    if n < 1e-9:  # angle close to pi
-        w, v = np.linalg.eigh((R + np.eye(3)) / 2.0)
-        axis = v[:, np.argmax(w)]
-        return axis * angle
-    return axis / n * angle
 
 
 def _wrap(a: float, period: float) -> float:
@@ -76,7 +62,7 @@ class _OSCExpert(Expert):
         n = np.abs(dp).max()
         if n > max_pos:  # scale (keeping the direction) so that every axis is within the limit
             dp *= max_pos / n
-        dr = _rotvec(target_R @ self._eef_R().T) / ROT_SCALE * self.rot_gain
+        dr = rotvec(target_R @ self._eef_R().T) / ROT_SCALE * self.rot_gain
         dr = np.clip(dr, -1.0, 1.0)
         return np.concatenate([dp, dr, [gripper]]).astype(np.float32)
 
@@ -158,12 +144,6 @@ class CanExpert(_OSCExpert):
         return self._servo(target, R, open_)
 
 
-def _down(psi: float) -> np.ndarray:
-    """Gripper orientation pointing straight down, fingers closing along (cos psi, sin psi, 0)."""
-    c, s = np.cos(psi), np.sin(psi)
-    return np.array([[c, s, 0.0], [s, -c, 0.0], [0.0, 0.0, -1.0]])
-
-
 class SquareExpert(_OSCExpert):
     """Grasp the square nut by its handle, carry it over the square peg, align its yaw, drop it.
 
@@ -213,8 +193,8 @@ class SquareExpert(_OSCExpert):
         grasp[2] = max(grasp[2] + 0.002, self._table_z + 0.008)
         if self.phase == 0:  # above the handle, fingers turned across it
             target = np.array([grasp[0], grasp[1], grasp[2] + 0.08])
-            R = _down(self._psi)
-            rot_err = np.linalg.norm(_rotvec(R @ self._eef_R().T))
+            R = pointing_down(self._psi)
+            rot_err = np.linalg.norm(rotvec(R @ self._eef_R().T))
             xy_err, z_err = np.linalg.norm(target[:2] - eef[:2]), abs(target[2] - eef[2])
             settled = speed < 0.002
             if (xy_err < 0.004 and z_err < 0.015 and rot_err < 0.06 and settled) or self.t_phase > 80:
@@ -224,13 +204,13 @@ class SquareExpert(_OSCExpert):
             target = grasp
             if np.linalg.norm(target - eef) < 0.005 or self.t_phase > 30:
                 self._next()
-            return self._servo(target, _down(self._psi), open_, max_pos=0.6)
+            return self._servo(target, pointing_down(self._psi), open_, max_pos=0.6)
         if self.phase == 2:  # close
             target = grasp
             if self.t_phase >= self._close_steps:
                 self._next()
                 self._grip_R = self._eef_R()
-            return self._servo(target, _down(self._psi), close)
+            return self._servo(target, pointing_down(self._psi), close)
         # nut in hand: servo the nut centre, rotating the hand to square the nut with the peg
         if self._yaw_goal is None:
             # square the nut with the peg (yaw a multiple of 90 deg) by the smallest turn that
@@ -241,13 +221,13 @@ class SquareExpert(_OSCExpert):
             self._yaw_goal = min(cands, key=lambda c: abs(c - nut_yaw))
         dyaw = _wrap(self._yaw_goal - nut_yaw, 2 * np.pi)
         # turn slowly: a fast wrist turn swings the nut about the handle in the fingers
-        R = _down(self._gripper_yaw() + np.clip(dyaw, -0.12, 0.12))
+        R = pointing_down(self._gripper_yaw() + np.clip(dyaw, -0.12, 0.12))
         offset = eef - nut  # hand relative to nut centre
         if self.phase == 3:  # lift above the peg, not turning yet
             target = np.array([eef[0], eef[1], self._carry_z])
             if eef[2] > self._carry_z - 0.03 or self.t_phase > 40:
                 self._next()
-            return self._servo(target, _down(self._psi), close, max_pos=0.7)
+            return self._servo(target, pointing_down(self._psi), close, max_pos=0.7)
         if self.phase == 4:  # nut centre over the peg, squared
             target = np.array([*(self._peg[:2] + offset[:2]), self._carry_z])
             xy_err = np.linalg.norm(self._peg[:2] - nut[:2])
