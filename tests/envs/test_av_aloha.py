@@ -26,7 +26,6 @@ from vita_bench.envs.av_aloha.env import (  # noqa: E402
     rest_action,
 )
 from vita_bench.envs.av_aloha.expert import ARM_IK, HORIZONTAL_LEFT, HORIZONTAL_RIGHT, TOP_DOWN  # noqa: E402
-from vita_bench.envs.ik import SiteIK  # noqa: E402
 from vita_bench.envs.av_aloha.rules import (  # noqa: E402
     boxes_overlap,
     cube_transfer_stage,
@@ -36,6 +35,7 @@ from vita_bench.envs.av_aloha.rules import (  # noqa: E402
     sphere_box_overlap,
     thread_needle_stage,
 )
+from vita_bench.envs.ik import SiteIK  # noqa: E402
 
 PAPER_DEMOS = {"CubeTransfer": 200, "SlotInsertion": 100, "HookPackage": 100, "PourTestTube": 100,
                "ThreadNeedle": 200}

@@ -95,7 +95,7 @@ class AVAlohaEnv(MujocoEnv):
         self.metadata = dict(self.metadata, render_fps=self.fps)
 
         h, w = int(image_size[0]), int(image_size[1])
-        xml = mdl.scene_xml(task.objects_xml, offscreen=(max(h, 480), max(w, 640)), contact_xml=task.contact_xml)
+        xml = mdl.scene_xml(task.add_objects, offscreen=(max(h, 480), max(w, 640)), exclusions=task.contact_exclusions)
         model = mujoco.MjModel.from_xml_string(xml)
         model.opt.timestep = PHYSICS_DT
         super().__init__(

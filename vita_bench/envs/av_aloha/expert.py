@@ -16,6 +16,7 @@ import mujoco
 import numpy as np
 
 from vita_bench.envs.av_aloha import model as mdl
+from vita_bench.envs.av_aloha.env import ARM, CAMERA, GRIPPER
 from vita_bench.envs.expert import Expert
 from vita_bench.envs.ik import SiteIK
 from vita_bench.envs.rotations import look_at, mat2quat, quat2mat, rot_x, rot_y, slerp
@@ -64,7 +65,7 @@ class AVAlohaExpert(Expert):
             [m.joint(f"{s}_{j}").qposadr[0] for s in ("left", "right") for j in mdl.ARM_JOINT_NAMES]
             + [m.joint(f"middle_{j}").qposadr[0] for j in mdl.CAM_JOINT_NAMES]
         )
-        self._act_idx = np.r_[0:6, 7:13, 14:21]
+        self._act_idx = np.r_[ARM["left"], ARM["right"], CAMERA]  # the 19 joint targets
 
     # -- state helpers ----------------------------------------------------------------------
     def geom_pos(self, name):
@@ -137,7 +138,7 @@ class AVAlohaExpert(Expert):
         qa = np.concatenate([self.q["left"], self.q["right"], self.qcam])
         a = np.empty(21)
         a[self._act_idx] = qa + self._gravity_ff(qa)
-        a[6], a[13] = self.grip["left"], self.grip["right"]
+        a[GRIPPER["left"]], a[GRIPPER["right"]] = self.grip["left"], self.grip["right"]
         lo, hi = self.env.action_space.low, self.env.action_space.high
         return np.clip(a, lo, hi).astype(np.float32)
 

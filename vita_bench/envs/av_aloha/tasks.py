@@ -12,6 +12,7 @@ every geom of the left arm).
 
 from __future__ import annotations
 
+import xml.etree.ElementTree as ET
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -19,6 +20,7 @@ import numpy as np
 
 from vita_bench.envs.av_aloha import model as mdl
 from vita_bench.envs.av_aloha import rules
+from vita_bench.envs.av_aloha.model import add
 
 Range = tuple[float, float]
 
@@ -73,19 +75,34 @@ class TaskDef:
 
     name: str
     max_stage: int
-    objects_xml: str
+    add_objects: Callable[[ET.Element], None]
+    """Adds the task's bodies to the ``<worldbody>``."""
     object_joints: tuple[str, ...]
     placements: tuple[Placement, ...]
     facts: dict[str, Fact]
     rule: Callable[..., int | tuple]
     sticky: tuple[str, ...] = ()
-    contact_xml: str = ""
-    """Extra ``<contact>`` entries (exclusions) of the scene."""
+    contact_exclusions: tuple[tuple[str, str], ...] = ()
+    """Body pairs whose contacts are switched off."""
     description: str = field(default="", compare=False)
 
 
-_PIN = 'contype="0" conaffinity="0" group="3" mass="0" rgba="0 0 0 0"'
+_PIN = dict(contype=0, conaffinity=0, group=3, mass=0, rgba=(0, 0, 0, 0))  # a collision-free sensor geom
 _NT = mdl.NO_TABLE_BIT
+
+
+def _free_body(world: ET.Element, name: str, pos, joint: dict | None = None) -> ET.Element:
+    """A body with a free joint ``{name}_joint`` (``joint``: its extra attributes)."""
+    body = add(world, "body", name=name, pos=pos)
+    if joint is None:
+        add(body, "freejoint", name=f"{name}_joint")
+    else:
+        add(body, "joint", name=f"{name}_joint", type="free", **joint)
+    return body
+
+
+def _box(body: ET.Element, name: str | None, size, pos, **attrs) -> None:
+    add(body, "geom", name=name, type="box", size=size, pos=pos, **attrs)
 
 
 def _arm_touches(obj: str, **more: Fact) -> dict[str, Fact]:
@@ -93,16 +110,17 @@ def _arm_touches(obj: str, **more: Fact) -> dict[str, Fact]:
             **more}
 
 
+def _cube_objects(world: ET.Element) -> None:
+    cube = _free_body(world, "cube", (0, 0.1, 0))
+    _box(cube, "cube", (0.015, 0.015, 0.015), (0, 0, 0.02), rgba=(0.85, 0.1, 0.1, 1), solref=(0.01, 1), mass=0.027,
+         contype=1, conaffinity=1)
+
+
 CUBE_TRANSFER = TaskDef(
     name="CubeTransfer",
     description="The right arm picks up the red cube and hands it over to the left arm.",
     max_stage=4,
-    objects_xml="""
-    <body name="cube" pos="0 0.1 0">
-      <freejoint name="cube_joint"/>
-      <geom name="cube" type="box" size="0.015 0.015 0.015" pos="0 0 0.02" rgba="0.85 0.1 0.1 1"
-        solref="0.01 1" mass="0.027" contype="1" conaffinity="1"/>
-    </body>""",
+    add_objects=_cube_objects,
     object_joints=("cube_joint",),
     placements=(Placement(("cube_joint",), x=(-0.05, 0.05), y=(0.05, 0.15)),),
     facts=_arm_touches("cube"),
@@ -110,31 +128,30 @@ CUBE_TRANSFER = TaskDef(
     sticky=("grasped_right",),
 )
 
-_WALL = 'rgba="0.8 0.4 0.4 1" friction="0.01 0.005 0.0001"'
-# The upright parts stand on the 100 kg base plate; their (redundant) contacts with the table are
-# switched off, they still collide with the needle and the robot.
-_WALL_UP = f'{_WALL} contype="{_NT}" conaffinity="{_NT}"'
+
+def _needle_objects(world: ET.Element) -> None:
+    needle = _free_body(world, "needle", (0.17, 0.05, 0))
+    _box(needle, "needle", (0.05, 0.01, 0.01), (0, 0, 0.01), rgba=(0.3, 0.8, 0.3, 1), friction=(1, 0.005, 0.0001),
+         solref=(0.01, 1), mass=0.04, contype=1, conaffinity=1 | _NT)
+    _box(needle, "pin-needle", (0.003, 0.01, 0.01), (0, 0, 0.01), **_PIN)
+    wall = _free_body(world, "wall", (0, 0.05, 0))
+    look = dict(rgba=(0.8, 0.4, 0.4, 1), friction=(0.01, 0.005, 0.0001))
+    _box(wall, "wall-1", (0.05, 0.1, 0.01), (0, 0, 0.01), mass=100, contype=1, conaffinity=1, **look)
+    # The upright parts stand on the 100 kg base plate; their (redundant) contacts with the
+    # table are switched off, they still collide with the needle and the robot.
+    upright = dict(mass=1, contype=_NT, conaffinity=_NT, **look)
+    _box(wall, "wall-2", (0.01, 0.0425, 0.0425), (0, 0.0575, 0.0425), **upright)
+    _box(wall, "wall-3", (0.01, 0.0425, 0.0425), (0, -0.0575, 0.0425), **upright)
+    _box(wall, "wall-4", (0.01, 0.015, 0.0175), (0, 0, 0.0175), **upright)
+    _box(wall, "wall-5", (0.01, 0.015, 0.01), (0, 0, 0.075), **upright)
+    _box(wall, "pin-wall", (0.01, 0.01, 0.01), (0, 0, 0.05), **_PIN)
+
 
 THREAD_NEEDLE = TaskDef(
     name="ThreadNeedle",
     description="The right arm threads the needle through the hole in the wall; the left pulls it out.",
     max_stage=5,
-    objects_xml=f"""
-    <body name="needle" pos="0.17 0.05 0">
-      <freejoint name="needle_joint"/>
-      <geom name="needle" type="box" size="0.05 0.01 0.01" pos="0 0 0.01" rgba="0.3 0.8 0.3 1"
-        friction="1 0.005 0.0001" solref="0.01 1" mass="0.04" contype="1" conaffinity="{1 | _NT}"/>
-      <geom name="pin-needle" type="box" size="0.003 0.01 0.01" pos="0 0 0.01" {_PIN}/>
-    </body>
-    <body name="wall" pos="0 0.05 0">
-      <freejoint name="wall_joint"/>
-      <geom name="wall-1" type="box" size="0.05 0.1 0.01" pos="0 0 0.01" mass="100" {_WALL} contype="1" conaffinity="1"/>
-      <geom name="wall-2" type="box" size="0.01 0.0425 0.0425" pos="0 0.0575 0.0425" mass="1" {_WALL_UP}/>
-      <geom name="wall-3" type="box" size="0.01 0.0425 0.0425" pos="0 -0.0575 0.0425" mass="1" {_WALL_UP}/>
-      <geom name="wall-4" type="box" size="0.01 0.015 0.0175" pos="0 0 0.0175" mass="1" {_WALL_UP}/>
-      <geom name="wall-5" type="box" size="0.01 0.015 0.01" pos="0 0 0.075" mass="1" {_WALL_UP}/>
-      <geom name="pin-wall" type="box" size="0.01 0.01 0.01" pos="0 0 0.05" {_PIN}/>
-    </body>""",
+    add_objects=_needle_objects,
     object_joints=("needle_joint", "wall_joint"),
     placements=(
         Placement(("needle_joint",), x=(0.15, 0.2), y=(-0.025, 0.1)),
@@ -150,28 +167,27 @@ THREAD_NEEDLE = TaskDef(
     sticky=("threaded",),
 )
 
-# The slot (2 x 50 kg, effectively immovable) is held by a huge free-joint damping (the original's
-# trick for the hook; Euler integrates it implicitly) instead of resting on the table: its walls
-# skip the table contacts, which are the costliest of this scene.
-_SLOT = f'rgba="0.8 0.4 0.4 1" friction="0.05 0.005 0.0001" mass="50" contype="{_NT}" conaffinity="{_NT}"'
+
+def _slot_objects(world: ET.Element) -> None:
+    stick = _free_body(world, "stick", (0, -0.05, 0))
+    _box(stick, "stick", (0.17, 0.013, 0.02), (0, 0, 0.02), rgba=(0.4, 0.8, 0.4, 1), mass=0.354, contype=1,
+         conaffinity=1 | _NT)
+    _box(stick, "pin-stick", (0.02, 0.013, 0.005), (0, 0, 0.01), **_PIN)
+    # The slot (2 x 50 kg, effectively immovable) is held by a huge free-joint damping (the
+    # original's trick for the hook; Euler integrates it implicitly) instead of resting on the
+    # table: its walls skip the table contacts, which are the costliest of this scene.
+    slot = _free_body(world, "slot", (0, 0.12, 0), joint=dict(damping=1e9))
+    side = dict(rgba=(0.8, 0.4, 0.4, 1), friction=(0.05, 0.005, 0.0001), mass=50, contype=_NT, conaffinity=_NT)
+    _box(slot, "slot-1", (0.1, 0.015, 0.02), (0, 0.032, 0.02), **side)
+    _box(slot, "slot-2", (0.1, 0.015, 0.02), (0, -0.032, 0.02), **side)
+    _box(slot, "pin-slot", (0.07, 0.015, 0.005), (0, 0, 0.01), **_PIN)
+
 
 SLOT_INSERTION = TaskDef(
     name="SlotInsertion",
     description="Both arms pick up the stick and insert it into the slot.",
     max_stage=4,
-    objects_xml=f"""
-    <body name="stick" pos="0 -0.05 0">
-      <freejoint name="stick_joint"/>
-      <geom name="stick" type="box" size="0.17 0.013 0.02" pos="0 0 0.02" rgba="0.4 0.8 0.4 1"
-        mass="0.354" contype="1" conaffinity="{1 | _NT}"/>
-      <geom name="pin-stick" type="box" size="0.02 0.013 0.005" pos="0 0 0.01" {_PIN}/>
-    </body>
-    <body name="slot" pos="0 0.12 0">
-      <joint name="slot_joint" type="free" damping="1e9"/>
-      <geom name="slot-1" type="box" size="0.1 0.015 0.02" pos="0 0.032 0.02" {_SLOT}/>
-      <geom name="slot-2" type="box" size="0.1 0.015 0.02" pos="0 -0.032 0.02" {_SLOT}/>
-      <geom name="pin-slot" type="box" size="0.07 0.015 0.005" pos="0 0 0.01" {_PIN}/>
-    </body>""",
+    add_objects=_slot_objects,
     object_joints=("stick_joint", "slot_joint"),
     placements=(
         Placement(("slot_joint",), x=(-0.05, 0.05), y=(0.10, 0.15)),
@@ -181,33 +197,32 @@ SLOT_INSERTION = TaskDef(
     rule=rules.slot_insertion_stage,
 )
 
-_HOOK = 'friction="0.01 0.005 0.0001" solref="0.01 1" contype="1" conaffinity="1"'
-_PACKAGE = 'rgba="0.85 0.15 0.1 1"'
+
+def _hook_objects(world: ET.Element) -> None:
+    wall = add(world, "body", name="wall", pos=(0, 0, 0))
+    _box(wall, "wall", (0.4, 0.01, 0.3), (0, 0.31, 0.3), rgba=(0.6, 0.6, 0.62, 1), friction=(0.5, 0.005, 0.0001),
+         contype=1, conaffinity=1)
+    slippery = dict(friction=(0.01, 0.005, 0.0001), solref=(0.01, 1), contype=1, conaffinity=1)
+    hook = _free_body(world, "hook", (0, 0.3, 0.25), joint=dict(damping=1e9, armature=0.001))
+    add(hook, "geom", name="hook", type="cylinder", size=(0.006, 0.1), euler=(1.3, 0, 0), rgba=(0.2, 0.3, 0.9, 1),
+        mass=0.0226, **slippery)
+    add(hook, "geom", name="pin-hook", type="cylinder", size=(0.005, 0.075), euler=(1.3, 0, 0),
+        **dict(_PIN, mass=0.0118))
+    package = _free_body(world, "package", (0, 0.07, 0))
+    red = (0.85, 0.15, 0.1, 1)
+    _box(package, "package-1", (0.05, 0.015, 0.05), (0, -0.01, 0.05), rgba=red, friction=(0.5, 0.005, 0.0001),
+         density=500, contype=1, conaffinity=1)
+    _box(package, "package-2", (0.005, 0.005, 0.015), (-0.015, 0, 0.115), rgba=red, **slippery)  # the handle
+    _box(package, "package-3", (0.005, 0.005, 0.015), (0.015, 0, 0.115), rgba=red, **slippery)
+    _box(package, "package-4", (0.02, 0.005, 0.005), (0, 0, 0.125), rgba=red, **slippery)
+    _box(package, "pin-package", (0.01, 0.003, 0.01), (0, 0, 0.11), **_PIN)
+
 
 HOOK_PACKAGE = TaskDef(
     name="HookPackage",
     description="Both arms lift the package and hang its handle on the hook in the wall.",
     max_stage=4,
-    objects_xml=f"""
-    <body name="wall" pos="0 0 0">
-      <geom name="wall" type="box" size="0.4 0.01 0.3" pos="0 0.31 0.3" rgba="0.6 0.6 0.62 1"
-        friction="0.5 0.005 0.0001" contype="1" conaffinity="1"/>
-    </body>
-    <body name="hook" pos="0 0.3 0.25">
-      <joint name="hook_joint" type="free" damping="1e9" armature="0.001"/>
-      <geom name="hook" type="cylinder" size="0.006 0.1" euler="1.3 0 0" rgba="0.2 0.3 0.9 1" mass="0.0226" {_HOOK}/>
-      <geom name="pin-hook" type="cylinder" size="0.005 0.075" euler="1.3 0 0" mass="0.0118"
-        contype="0" conaffinity="0" group="3" rgba="0 0 0 0"/>
-    </body>
-    <body name="package" pos="0 0.07 0">
-      <freejoint name="package_joint"/>
-      <geom name="package-1" type="box" size="0.05 0.015 0.05" pos="0 -0.01 0.05" {_PACKAGE}
-        friction="0.5 0.005 0.0001" density="500" contype="1" conaffinity="1"/>
-      <geom name="package-2" type="box" size="0.005 0.005 0.015" pos="-0.015 0 0.115" {_PACKAGE} {_HOOK}/>
-      <geom name="package-3" type="box" size="0.005 0.005 0.015" pos="0.015 0 0.115" {_PACKAGE} {_HOOK}/>
-      <geom name="package-4" type="box" size="0.02 0.005 0.005" pos="0 0 0.125" {_PACKAGE} {_HOOK}/>
-      <geom name="pin-package" type="box" size="0.01 0.003 0.01" pos="0 0 0.11" {_PIN}/>
-    </body>""",
+    add_objects=_hook_objects,
     object_joints=("package_joint", "hook_joint"),
     placements=(
         Placement(("hook_joint",), x=(-0.1, 0.1), y=0.3, z=(0.2, 0.3)),
@@ -217,36 +232,37 @@ HOOK_PACKAGE = TaskDef(
         "package-*", touch_target=Touch("package-*", "hook"), pin_overlap=BoxOverlap("pin-package", "pin-hook")
     ),
     rule=rules.hook_package_stage,
-    contact_xml='<exclude body1="hook" body2="wall"/>',
+    contact_exclusions=(("hook", "wall"),),
 )
 
 
-def _tube_xml(name: str, pos: str) -> str:
-    g = 'rgba="1 1 1 0.5" friction="0.6 0.005 0.0001" mass="0.02"'
-    wall = f'{g} contype="{_NT}" conaffinity="{_NT}"'
-    return f"""
-    <body name="{name}" pos="{pos}">
-      <joint name="{name}_joint" type="free" armature="1e-5"/>
-      <geom name="{name}-1" type="box" size="0.015 0.0035 0.05" pos="0 0.015 0.05" {wall}/>
-      <geom name="{name}-2" type="box" size="0.015 0.0035 0.05" pos="0 -0.015 0.05" {wall}/>
-      <geom name="{name}-3" type="box" size="0.015 0.0035 0.05" pos="0.015 0 0.05" euler="0 0 1.57" {wall}/>
-      <geom name="{name}-4" type="box" size="0.015 0.0035 0.05" pos="-0.015 0 0.05" euler="0 0 1.57" {wall}/>
-      <geom name="{name}-5" type="box" size="0.02 0.02 0.005" pos="0 0 0.005" {g} contype="1" conaffinity="{1 | _NT}"/>"""
+def _tube(world: ET.Element, name: str, pos) -> ET.Element:
+    """An open test tube (10 cm tall): four walls that skip the table and a base plate."""
+    tube = _free_body(world, name, pos, joint=dict(armature=1e-5))
+    glass = dict(rgba=(1, 1, 1, 0.5), friction=(0.6, 0.005, 0.0001), mass=0.02)
+    wall = dict(contype=_NT, conaffinity=_NT, **glass)
+    _box(tube, f"{name}-1", (0.015, 0.0035, 0.05), (0, 0.015, 0.05), **wall)
+    _box(tube, f"{name}-2", (0.015, 0.0035, 0.05), (0, -0.015, 0.05), **wall)
+    _box(tube, f"{name}-3", (0.015, 0.0035, 0.05), (0.015, 0, 0.05), euler=(0, 0, 1.57), **wall)
+    _box(tube, f"{name}-4", (0.015, 0.0035, 0.05), (-0.015, 0, 0.05), euler=(0, 0, 1.57), **wall)
+    _box(tube, f"{name}-5", (0.02, 0.02, 0.005), (0, 0, 0.005), contype=1, conaffinity=1 | _NT, **glass)
+    return tube
+
+
+def _pour_objects(world: ET.Element) -> None:
+    ball = _free_body(world, "ball", (0.07, 0, 0), joint=dict(armature=1.75e-6))
+    add(ball, "geom", name="ball", type="sphere", size=0.005, pos=(0, 0, 0.04), rgba=(0.9, 0.1, 0.1, 1),
+        friction=(1e-5, 0.005, 0.0001), mass=0.00052, contype=1, conaffinity=1 | _NT)
+    _tube(world, "tube1", (0.07, 0, 0))
+    tube2 = _tube(world, "tube2", (-0.07, 0, 0))
+    _box(tube2, "pin", (0.012, 0.012, 0.04), (0, 0, 0.045), **_PIN)  # the inside of tube 2
 
 
 POUR_TEST_TUBE = TaskDef(
     name="PourTestTube",
     description="The right arm lifts tube 1 holding a ball, the left tube 2; pour the ball into tube 2.",
     max_stage=3,
-    objects_xml=f"""
-    <body name="ball" pos="0.07 0 0">
-      <joint name="ball_joint" type="free" armature="1.75e-6"/>
-      <geom name="ball" type="sphere" size="0.005" pos="0 0 0.04" rgba="0.9 0.1 0.1 1"
-        friction="1e-5 0.005 0.0001" mass="0.00052" contype="1" conaffinity="{1 | _NT}"/>
-    </body>{_tube_xml("tube1", "0.07 0 0")}
-    </body>{_tube_xml("tube2", "-0.07 0 0")}
-      <geom name="pin" type="box" size="0.012 0.012 0.04" pos="0 0 0.045" {_PIN}/>
-    </body>""",
+    add_objects=_pour_objects,
     object_joints=("ball_joint", "tube1_joint", "tube2_joint"),
     placements=(
         Placement(("ball_joint", "tube1_joint"), x=(0.05, 0.1), y=(-0.05, 0.05)),  # the ball starts in tube 1
