@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -35,6 +36,7 @@ from vita_bench.envs.av_aloha.rules import (  # noqa: E402
     sphere_box_overlap,
     thread_needle_stage,
 )
+from vita_bench.envs.av_aloha.tasks import TASKS as TASK_DEFS  # noqa: E402
 from vita_bench.envs.ik import SiteIK  # noqa: E402
 
 PAPER_DEMOS = {"CubeTransfer": 200, "SlotInsertion": 100, "HookPackage": 100, "PourTestTube": 100,
@@ -87,6 +89,32 @@ def test_check_env_state_only(name):
         assert env.unwrapped._renderer is None  # nothing rendered
     finally:
         env.close()
+
+
+@pytest.mark.parametrize("task", list(TASK_DEFS.values()), ids=list(TASK_DEFS))
+def test_task_definition_is_consistent(task):
+    """Every fact names existing geoms, and the rule takes exactly the facts and sticky flags."""
+    env = gym.make(get_task(task.name).gym_id, render_pixels=False).unwrapped
+    for name, fact in task.facts.items():
+        for selector in vars(fact).values():
+            assert env.geom_group(selector).any(), (name, selector)
+    params = set(inspect.signature(task.rule).parameters)
+    assert params == set(task.facts) | set(task.sticky)
+    placed = [j for p in task.placements for j in p.joints]
+    assert sorted(placed) == sorted(task.object_joints)
+    env.reset(seed=0)
+    assert env.flags == {f: False for f in task.sticky}
+    env.close()
+
+
+def test_geom_group_selectors():
+    env = CubeTransferEnv(render_pixels=False)
+    names = np.array(env.geom_names)
+    assert list(names[env.geom_group("cube")]) == ["cube"]
+    left = names[env.geom_group("left*")]
+    assert {"left_left_finger", "left_right_finger"} <= set(left) and all(n.startswith("left") for n in left)
+    assert not env.geom_group("nothing").any()
+    env.close()
 
 
 def test_multiple_cameras_and_bad_camera():

@@ -248,20 +248,30 @@ class AVAlohaEnv(MujocoEnv):
 
 
 class CubeTransferEnv(AVAlohaEnv):
+    """The right arm picks up the red cube and hands it over to the left arm."""
+
     task = tasks.CUBE_TRANSFER
 
 
 class ThreadNeedleEnv(AVAlohaEnv):
+    """The right arm threads the needle through the hole in the wall; the left pulls it out."""
+
     task = tasks.THREAD_NEEDLE
 
 
 class SlotInsertionEnv(AVAlohaEnv):
+    """Both arms pick up the stick and insert it into the slot."""
+
     task = tasks.SLOT_INSERTION
 
 
 class HookPackageEnv(AVAlohaEnv):
+    """Both arms lift the package and hang its handle on the hook in the wall."""
+
     task = tasks.HOOK_PACKAGE
 
 
 class PourTestTubeEnv(AVAlohaEnv):
+    """The right arm lifts tube 1 holding a ball, the left tube 2; pour the ball into tube 2."""
+
     task = tasks.POUR_TEST_TUBE

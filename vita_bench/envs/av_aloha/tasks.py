@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -84,7 +84,6 @@ class TaskDef:
     sticky: tuple[str, ...] = ()
     contact_exclusions: tuple[tuple[str, str], ...] = ()
     """Body pairs whose contacts are switched off."""
-    description: str = field(default="", compare=False)
 
 
 _PIN = dict(contype=0, conaffinity=0, group=3, mass=0, rgba=(0, 0, 0, 0))  # a collision-free sensor geom
@@ -118,7 +117,6 @@ def _cube_objects(world: ET.Element) -> None:
 
 CUBE_TRANSFER = TaskDef(
     name="CubeTransfer",
-    description="The right arm picks up the red cube and hands it over to the left arm.",
     max_stage=4,
     add_objects=_cube_objects,
     object_joints=("cube_joint",),
@@ -149,7 +147,6 @@ def _needle_objects(world: ET.Element) -> None:
 
 THREAD_NEEDLE = TaskDef(
     name="ThreadNeedle",
-    description="The right arm threads the needle through the hole in the wall; the left pulls it out.",
     max_stage=5,
     add_objects=_needle_objects,
     object_joints=("needle_joint", "wall_joint"),
@@ -185,7 +182,6 @@ def _slot_objects(world: ET.Element) -> None:
 
 SLOT_INSERTION = TaskDef(
     name="SlotInsertion",
-    description="Both arms pick up the stick and insert it into the slot.",
     max_stage=4,
     add_objects=_slot_objects,
     object_joints=("stick_joint", "slot_joint"),
@@ -220,7 +216,6 @@ def _hook_objects(world: ET.Element) -> None:
 
 HOOK_PACKAGE = TaskDef(
     name="HookPackage",
-    description="Both arms lift the package and hang its handle on the hook in the wall.",
     max_stage=4,
     add_objects=_hook_objects,
     object_joints=("package_joint", "hook_joint"),
@@ -260,7 +255,6 @@ def _pour_objects(world: ET.Element) -> None:
 
 POUR_TEST_TUBE = TaskDef(
     name="PourTestTube",
-    description="The right arm lifts tube 1 holding a ball, the left tube 2; pour the ball into tube 2.",
     max_stage=3,
     add_objects=_pour_objects,
     object_joints=("ball_joint", "tube1_joint", "tube2_joint"),
@@ -278,4 +272,6 @@ POUR_TEST_TUBE = TaskDef(
     rule=rules.pour_test_tube_stage,
 )
 
-TASKS: dict[str, TaskDef] = {t.name: t for t in (CUBE_TRANSFER, THREAD_NEEDLE, SLOT_INSERTION, HOOK_PACKAGE, POUR_TEST_TUBE)}
+TASKS: dict[str, TaskDef] = {
+    t.name: t for t in (CUBE_TRANSFER, THREAD_NEEDLE, SLOT_INSERTION, HOOK_PACKAGE, POUR_TEST_TUBE)
+}
