@@ -120,12 +120,21 @@ def cmd_train(args) -> int:
 def _checkpoint_to_evaluate(args, protocol, execution) -> Path:
     """``--checkpoint`` (checked against any --policy/--task/--obs given), or the run the flags name."""
     from vita_bench import pipeline
+    from vita_bench.policies.registry import load_policy_class
     from vita_bench.training.checkpoint import Checkpoint
 
     if args.checkpoint:
         if args.best:
             raise UsageError("--best evaluates a run's best.pt; give either --best with the run's flags or --checkpoint FILE")
         path = Path(args.checkpoint)
+        if args.policy is not None and hasattr(load_policy_class(args.policy), "import_checkpoint"):
+            from vita_bench.policies.config import parse_overrides
+
+            path = pipeline.import_checkpoint(args.policy, path, args.task, args.obs, parse_overrides(args.set),
+                                              args.runs, args.run_dir, args.vecnormalize)
+            print(f"imported {args.checkpoint} as {path}")
+        elif args.vecnormalize:
+            raise UsageError("--vecnormalize belongs to an SB3 model file: give --policy sb3 --checkpoint model.zip")
         run = Checkpoint.load(path).run
         for flag, given, held in (("--policy", args.policy, run.policy), ("--task", args.task, run.task),
                                   ("--obs", args.obs, run.obs_mode)):
@@ -157,10 +166,7 @@ def cmd_eval(args) -> int:
     result = pipeline.evaluate(checkpoint, protocol, execution)
     path = pipeline.record(result, args.results)
     row = result.row
-    metric = f", mean {row.metric_name} {row.metric_mean:.3f}" if row.metric_name else ""
-    print(f"{row.task} / {row.policy} ({row.obs_mode} obs, run {row.run_id}, seed {row.seed}, "
-          f"{row.checkpoint_step} steps): success {row.success_rate:.0%} over {row.episodes} episodes "
-          f"(95% CI {row.success_ci_low:.0%}-{row.success_ci_high:.0%}){metric}")
+    _print_row(row)
     print(f"latency per chunk (batch 1, {row.device}): {row.latency_ms_median:.2f} ms median, "
           f"{row.latency_ms_p90:.2f} ms p90; head only {row.head_latency_ms_median:.2f} / "
           f"{row.head_latency_ms_p90:.2f} ms")
@@ -168,6 +174,37 @@ def cmd_eval(args) -> int:
           f"[{row.memory_method}]; parameters {row.params_total / 1e6:.2f} M "
           f"({row.params_head / 1e6:.2f} M without the observation encoder)")
     print(f"appended to {path} (episodes in {episodes_path(path)})")
+    return 0
+
+
+def _print_row(row) -> None:
+    metric = f", mean {row.metric_name} {row.metric_mean:.3f}" if row.metric_name else ""
+    print(f"{row.task} / {row.policy} ({row.obs_mode} obs, run {row.run_id}, seed {row.seed}, "
+          f"{row.checkpoint_step} steps): success {row.success_rate:.0%} over {row.episodes} episodes "
+          f"(95% CI {row.success_ci_low:.0%}-{row.success_ci_high:.0%}){metric}")
+
+
+def cmd_rl(args) -> int:
+    from vita_bench import pipeline
+    from vita_bench.policies.config import parse_overrides
+    from vita_bench.policies.runner import resolve_device
+    from vita_bench.rl.train import plan_rl, train_rl
+    from vita_bench.runspec import EvalProtocol
+
+    protocol = EvalProtocol(episodes=args.episodes, eval_seed=args.eval_seed, checkpoint="last")
+    run = plan_rl(args.task, args.algo, args.obs, args.seed, parse_overrides(args.set))
+    pipeline.check_results(args.results)
+    directory = Path(args.run_dir) if args.run_dir else pipeline.run_dir(run.spec, args.runs)
+    device = resolve_device(args.device)
+    result = train_rl(run, directory, device, progress=not args.quiet)
+    if result.trained:
+        print(f"trained {run.spec.steps} steps in {result.seconds:.0f} s; checkpoint {result.checkpoint}")
+    execution = pipeline.Execution(envs=args.envs, vectorization=args.vectorization, device=device,
+                                   progress=not args.quiet)
+    evaluated = pipeline.evaluate(result.checkpoint, protocol, execution)
+    path = pipeline.record(evaluated, args.results)
+    _print_row(evaluated.row)
+    print(f"appended to {path}")
     return 0
 
 
@@ -258,11 +295,39 @@ def build_parser() -> argparse.ArgumentParser:
                    help="evaluate this file (its policy, task and obs mode come from it); default: the run the "
                         "flags name, trained first if it has no complete checkpoint")
     p.add_argument("--best", action="store_true", help="evaluate the run's best.pt instead of last.pt")
+    p.add_argument("--vecnormalize", default=None,
+                   help="with --policy sb3: the model's VecNormalize statistics (default: vecnormalize.pkl beside "
+                        "--checkpoint, if there is one)")
     p.add_argument("--episodes", type=positive_int, default=50, help="evaluation episodes (default 50)")
     p.add_argument("--eval-every", type=nonnegative_int, default=0,
                    help="periodic evaluation if eval has to train (default 0: off)")
     p.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default {DEFAULT_RESULTS})")
     p.set_defaults(func=cmd_eval)
+
+    p = sub.add_parser("rl", help="train a Stable-Baselines3 agent on a task's reward, then evaluate it")
+    from vita_bench.rl import RL_ALGOS
+
+    p.add_argument("--algo", required=True, choices=RL_ALGOS, help="SB3 algorithm")
+    p.add_argument("--task", required=True, help="a task name from `vita-bench tasks`")
+    p.add_argument("--obs", choices=["state", "image"], default="state",
+                   help="observation mode: state (default) or image (agent_pos + the task's camera)")
+    p.add_argument("--seed", type=seed_int, default=0, help="training seed (default 0)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a hyperparameter of vita_bench/rl/hyperparams/ALGO.yml (value read as YAML), "
+                        "e.g. n_timesteps=1e5")
+    p.add_argument("--runs", default=DEFAULT_RUNS, help="root of run directories (default ./runs)")
+    p.add_argument("--run-dir", default=None, help="run directory (default RUNS/TASK/<run name and id>)")
+    p.add_argument("--device", default="cpu", help="cpu (default; SB3's MLP agents are fastest there), cuda or auto")
+    p.add_argument("--episodes", type=positive_int, default=50, help="evaluation episodes after training (default 50)")
+    p.add_argument("--eval-seed", type=seed_int, default=100_000,
+                   help="seed of evaluation episode 0; episode k runs seed + k (default 100000)")
+    p.add_argument("--envs", type=positive_int, default=DEFAULT_ENVS,
+                   help=f"parallel evaluation environments (default {DEFAULT_ENVS})")
+    p.add_argument("--vectorization", choices=["async", "sync"], default="async",
+                   help="evaluation in worker processes (async, default) or one process (sync)")
+    p.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default {DEFAULT_RESULTS})")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.set_defaults(func=cmd_rl)
 
     p = sub.add_parser("bench", help="efficiency table: parameters, latency, peak memory (Table 1)")
     from vita_bench.evaluation import bench

@@ -77,7 +77,12 @@ def plan_run(
     """Validate every part of a run (task, policy, config values, demo set) and name it."""
     task_spec = get_task(task)
     check_obs_mode(obs_mode)
-    config_class = load_policy_class(policy).config_class
+    policy_class = load_policy_class(policy)
+    if hasattr(policy_class, "import_checkpoint"):
+        raise UsageError(f"policy {policy!r} is not trained on demos: evaluate a model file with "
+                         f"`vita-bench eval --policy {policy} --checkpoint FILE --task TASK`"
+                         + (" or train one with `vita-bench rl`" if policy == "sb3" else ""))
+    config_class = policy_class.config_class
     config = build_config(config_class, preset, overrides)
     images = obs_mode == "image"
     store = None
@@ -184,6 +189,22 @@ def ensure_checkpoint(run: PlannedRun, data_root: str | Path, runs_root: str | P
     say(f"run {run.spec.run_id} has no complete checkpoint under {directory}: training it for "
         f"{run.spec.steps} steps")
     return train_run(run, data_root, runs_root, options, execution, directory, say).last
+
+
+def import_checkpoint(policy: str, path: str | Path, task: str | None, obs_mode: str | None,
+                      overrides: dict[str, str], runs_root: str | Path, directory: str | Path | None = None,
+                      statistics: str | Path | None = None) -> Path:
+    """A foreign model file (a policy class with ``import_checkpoint``, e.g. ``sb3``) saved as the
+    ``last.pt`` of its run directory, which its identity (the file's hash) names."""
+    if task is None:
+        raise UsageError(f"a {policy} model file does not name its task: give --task")
+    ckpt = load_policy_class(policy).import_checkpoint(Path(path), task, obs_mode, overrides, statistics)
+    directory = Path(directory) if directory is not None else run_dir(ckpt.run, runs_root)
+    last = directory / "last.pt"
+    if last.exists() and Checkpoint.load(last).run != ckpt.run:
+        raise UsageError(ckpt.run.mismatch(Checkpoint.load(last).run, str(last)))
+    directory.mkdir(parents=True, exist_ok=True)
+    return ckpt.save(last)
 
 
 def checkpoint_of(directory: Path, protocol: EvalProtocol) -> Path:

@@ -4,7 +4,8 @@ A :class:`RunSpec` names everything that decides a run's weights: task, policy (
 preset and canonical overrides), observation mode, seed, step budget, batch size and the demo set.
 Its ``run_id`` (a hash of the canonical form) names the run directory and is stored in the
 checkpoint and in every results row; ``config_id`` is the same hash without the seed, the key the
-leaderboard averages seeds under. An :class:`EvalProtocol` names what decides an evaluation's
+leaderboard averages seeds under. A reinforcement-learning run has no demos: its :class:`RLSpec`
+(algorithm, reward, hyperparameters or the imported model file, a residual's base) takes their place. An :class:`EvalProtocol` names what decides an evaluation's
 outcome distribution (episodes, seeds, checkpoint, precision); how the rollouts were executed
 (worker count, vectorization, batching) is recorded beside it, since it does not change results.
 """
@@ -51,6 +52,32 @@ class DemoSpec:
 
 
 @dataclass(frozen=True)
+class RLSpec:
+    """What a reinforcement-learning run (or an imported RL model) is, in place of a demo set."""
+
+    algo: str
+    """The Stable-Baselines3 algorithm (``ppo``, ``sac``, ...)."""
+    source: str
+    """``trained`` (by ``vita-bench rl``) or ``imported`` (an SB3 model file given to ``eval``)."""
+    model_sha256: str = ""
+    """First 16 hex digits of an imported model file's SHA-256 (with its VecNormalize file's, if any)."""
+    hyperparameters: str = ""
+    """Hash of the training hyperparameters (``vita-bench rl``: the YAML entry after ``--set``)."""
+    reward: str = "env"
+    """The reward trained on: ``env`` (the task's own) or a dense shaping named by :mod:`vita_bench.rl`."""
+    residual_over: str = ""
+    """Run id of the frozen base policy a residual was trained over; empty otherwise."""
+
+    def __post_init__(self) -> None:
+        if self.source not in ("trained", "imported"):
+            raise UsageError(f"unknown RL source {self.source!r}; valid: trained, imported")
+
+    def describe(self) -> str:
+        what = f"{self.algo} {self.source}" + (f" (file {self.model_sha256})" if self.model_sha256 else "")
+        return what + (f", residual over run {self.residual_over}" if self.residual_over else "")
+
+
+@dataclass(frozen=True)
 class RunSpec:
     """One training run, from demos to leaderboard."""
 
@@ -68,9 +95,13 @@ class RunSpec:
     steps: int
     """Total training budget."""
     batch_size: int
-    demos: DemoSpec
+    demos: DemoSpec | None
+    """The demo set (``None`` for an RL run, which has ``rl`` instead)."""
+    rl: RLSpec | None = None
 
     def __post_init__(self) -> None:
+        if (self.demos is None) == (self.rl is None):
+            raise UsageError("a run trains either on demos or by reinforcement learning: give exactly one")
         if not 0 <= self.seed < 2**32:
             raise UsageError(f"--seed must be in [0, 2**32), got {self.seed}")
         if self.steps < 1 or self.batch_size < 1:
@@ -79,6 +110,8 @@ class RunSpec:
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
         out["overrides"] = [list(pair) for pair in self.overrides]
+        if self.rl is None:  # imitation runs keep the identity (and run_id) they had before RL existed
+            del out["rl"]
         return out
 
     @classmethod
@@ -86,7 +119,8 @@ class RunSpec:
         try:
             fields = dict(values)
             fields["overrides"] = tuple(tuple(pair) for pair in fields["overrides"])
-            fields["demos"] = DemoSpec(**fields["demos"])
+            fields["demos"] = DemoSpec(**fields["demos"]) if fields["demos"] is not None else None
+            fields["rl"] = RLSpec(**fields["rl"]) if fields.get("rl") is not None else None
             return cls(**fields)
         except (KeyError, TypeError, ValueError) as exc:
             raise UsageError(f"malformed run identity ({type(exc).__name__}: {exc})") from exc
@@ -105,8 +139,20 @@ class RunSpec:
         return " ".join(f"{k}={v}" for k, v in self.overrides)
 
     @property
+    def origin(self) -> str:
+        """What trained the weights: ``imitation``, or the RL algorithm and source (and a residual's base)."""
+        if self.rl is None:
+            return "imitation"
+        rl = self.rl
+        return f"{'residual-' if rl.residual_over else ''}{rl.algo}-{rl.source}" + \
+            (f"-over-{rl.residual_over}" if rl.residual_over else "")
+
+    @property
     def name(self) -> str:
         """The run directory's name: readable fields, then the run id."""
+        if self.rl is not None:
+            kind = f"residual-{self.rl.algo}" if self.rl.residual_over else self.rl.algo
+            return f"{self.policy}-{kind}-{self.obs_mode}-seed{self.seed}-{self.run_id}"
         return f"{self.policy}-{self.obs_mode}-{self.preset or 'paper'}-seed{self.seed}-{self.run_id}"
 
     def differences(self, other: "RunSpec") -> list[str]:
@@ -120,8 +166,10 @@ class RunSpec:
 
     def describe(self) -> str:
         parts = [f"{self.policy} ({self.variant}) on {self.task}", f"{self.obs_mode} obs",
-                 f"preset {self.preset or 'paper'}", f"seed {self.seed}", f"{self.steps} steps of batch {self.batch_size}",
-                 f"{self.demos.episodes} demos"]
+                 f"preset {self.preset or 'paper'}" if self.demos else f"RL: {self.rl.describe()}",
+                 f"seed {self.seed}", f"{self.steps} steps of batch {self.batch_size}"]
+        if self.demos:
+            parts.append(f"{self.demos.episodes} demos")
         if self.overrides:
             parts.append(self.overrides_text)
         return ", ".join(parts) + f" [run {self.run_id}]"

@@ -33,10 +33,14 @@ class ResultRow:
     steps: int
     """Training budget of the run."""
     batch_size: int
-    demo_episodes: int
-    demo_seed: int
+    demo_episodes: int | None
+    """Empty for an RL run (it has no demos)."""
+    demo_seed: int | None
     demo_store: str
     """Fingerprint of a store given by path; empty for scripted demos."""
+    origin: str
+    """What trained the weights: ``imitation`` (demos), or an RL run: ``<algo>-trained`` (``vita-bench
+    rl``), ``<algo>-imported`` (an SB3 model file), ``residual-<algo>-trained-over-<base run id>``."""
     # the evaluation protocol (rows under different protocols are never merged)
     protocol_id: str
     eval_checkpoint: str
@@ -109,7 +113,7 @@ class EpisodeRow:
 RESULT_COLUMNS = [f.name for f in dataclasses.fields(ResultRow)]
 EPISODE_COLUMNS = [f.name for f in dataclasses.fields(EpisodeRow)]
 RUN_COLUMNS = ["task", "policy", "variant", "obs_mode", "preset", "overrides", "steps", "batch_size",
-               "demo_episodes", "demo_seed", "demo_store"]
+               "demo_episodes", "demo_seed", "demo_store", "origin"]
 """The readable fields of ``config_id`` (every RunSpec field but the seed)."""
 PROTOCOL_COLUMNS = ["eval_checkpoint", "episodes", "eval_seed", "precision"]
 """The readable fields of ``protocol_id``."""

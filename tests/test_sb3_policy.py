@@ -1,0 +1,77 @@
+"""SB3 models as vita-bench policies: imported exactly, evaluated by the same evaluator, bad input refused."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from cli_helpers import one_error_line
+from sb3_helpers import tiny_ppo
+
+from vita_bench.cli import main
+from vita_bench.policies.sb3.importing import import_sb3_model
+from vita_bench.wrappers import make_sb3_env
+
+QUICK_EVAL = ["--episodes", "1", "--envs", "1", "--vectorization", "sync", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def ppo_dir(tmp_path_factory):
+    directory = tmp_path_factory.mktemp("sb3") / "ppo"
+    tiny_ppo(directory)
+    return directory
+
+
+def test_imported_model_acts_exactly_as_sb3_does(ppo_dir):
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    model = PPO.load(ppo_dir / "model.zip")
+    venv = VecNormalize.load(str(ppo_dir / "vecnormalize.pkl"), DummyVecEnv([lambda: make_sb3_env("PushT")]))
+    venv.training = False
+    ckpt = import_sb3_model(ppo_dir / "model.zip", "PushT", "ppo")  # finds vecnormalize.pkl beside it
+    runner = ckpt.build_runner()
+    env = make_sb3_env("PushT")
+    obs = venv.reset()
+    for _ in range(5):
+        theirs, _ = model.predict(obs, deterministic=True)
+        ours = runner.predict_actions({"state": venv.get_original_obs()})[:, 0]
+        np.testing.assert_allclose(ours, [env.action(a) for a in theirs], rtol=1e-5, atol=1e-3)
+        obs, *_ = venv.step(theirs)
+    assert ckpt.run.demos is None and ckpt.run.rl.algo == "ppo" and ckpt.run.origin == "ppo-imported"
+    assert len(ckpt.run.rl.model_sha256) == 16 and ckpt.config["clip_obs"] == 10.0
+
+
+def test_sb3_model_gets_a_results_row_and_a_leaderboard_row(workdir, ppo_dir, capsys):
+    args = ["eval", "--policy", "sb3", "--set", "algo=ppo", "--checkpoint", str(ppo_dir / "model.zip"),
+            "--task", "PushT", *QUICK_EVAL]
+    assert main(args) == 0
+    assert "imported" in capsys.readouterr().out
+    row = pd.read_csv(workdir / "results" / "results.csv").iloc[0]
+    assert row.policy == "sb3" and row.origin == "ppo-imported" and row.obs_mode == "state"
+    assert pd.isna(row.demo_episodes) and row.episodes == 1 and row.latency_ms_median > 0
+    assert row.params_total > 0 and row.metric_name == "coverage"
+    assert main(["leaderboard"]) == 0
+    board = pd.read_csv(workdir / "results" / "leaderboard.csv")
+    assert board.policy.tolist() == ["sb3"] and board.origin.tolist() == ["ppo-imported"]
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--set", "algo=sac"], "is not a Stable-Baselines3 sac model"),
+    (["--set", "net_arch=[8]"], "only --set algo=ALGO is taken"),
+    (["--set", "algo=dqn"], "valid values: ppo"),
+    (["--obs", "image"], "is a state-observation model"),
+    (["--vecnormalize", "missing.pkl"], "does not exist"),
+])
+def test_bad_sb3_input_is_one_line(workdir, ppo_dir, capsys, extra, message):
+    args = ["eval", "--policy", "sb3", "--checkpoint", str(ppo_dir / "model.zip"), "--task", "PushT", *extra,
+            *QUICK_EVAL]
+    assert main(args) == 2
+    assert message in one_error_line(capsys)
+
+
+def test_sb3_is_not_trained_on_demos(workdir, capsys):
+    assert main(["train", "--policy", "sb3", "--task", "PushT", "--obs", "state", "--quiet"]) == 2
+    assert "vita-bench rl" in one_error_line(capsys)
+    assert main(["eval", "--policy", "sb3", "--checkpoint", "model.zip", *QUICK_EVAL]) == 2
+    assert "give --task" in one_error_line(capsys)

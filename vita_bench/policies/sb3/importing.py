@@ -1,0 +1,194 @@
+"""Stable-Baselines3 model file (+ VecNormalize statistics) -> vita-bench checkpoint of the ``sb3`` policy.
+
+The checkpoint holds the model's acting network and, as normalization statistics, VecNormalize's
+observation mean and standard deviation (identity without VecNormalize: the model saw raw
+observations) and the task's action bounds (SB3 acts in [-1, 1], :func:`vita_bench.wrappers.unit_actions`).
+Its run identity names the file: algorithm, the SHA-256 of model and statistics, task, obs mode.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import pickle
+from pathlib import Path
+
+import numpy as np
+
+from vita_bench.datasets.normalization import EPS
+from vita_bench.datasets.observation import state_keys
+from vita_bench.envs import get_task
+from vita_bench.errors import UsageError
+from vita_bench.policies.config import canonical_overrides
+from vita_bench.policies.runner import PolicyRunner, make_policy_spec
+from vita_bench.policies.sb3.configuration import SB3Config
+from vita_bench.policies.sb3.modeling import ACTIVATION_MODULES, SB3Policy, algorithm_class, observation_space
+from vita_bench.runspec import RLSpec, RunSpec
+from vita_bench.training.checkpoint import Checkpoint
+
+VECNORMALIZE_FILE = "vecnormalize.pkl"
+ACTOR_KWARGS = ("net_arch", "activation_fn")
+"""policy_kwargs that shape the acting network (carried into the config)."""
+TRAINING_KWARGS = ("log_std_init", "ortho_init", "n_critics", "share_features_extractor", "optimizer_class",
+                   "optimizer_kwargs", "full_std", "use_expln", "clip_mean")
+"""policy_kwargs that do not change the deterministic actor's weights or forward pass."""
+VN_EPSILON_DEFAULT = 1e-8
+
+
+def _sha256(paths: list[Path]) -> str:
+    digest = hashlib.sha256()
+    for path in paths:
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def load_model(path: Path, algo: str):
+    """The SB3 model in ``path`` (on the CPU); a file of another algorithm or format is refused in one line."""
+    if not path.is_file():
+        raise UsageError(f"SB3 model {path} does not exist")
+    try:  # schedules are pickled closures that may not load across versions; acting needs none of them
+        return algorithm_class(algo).load(path, device="cpu", custom_objects={
+            "learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0})
+    except Exception as exc:  # a zip of another algorithm or no zip at all: SB3 raises many kinds
+        raise UsageError(f"{path} is not a Stable-Baselines3 {algo} model ({type(exc).__name__}: "
+                         f"{str(exc).splitlines()[0] if str(exc) else ''}); give --set algo=ALGO of the model") from exc
+
+
+def load_vecnormalize(path: Path):
+    """SB3's pickled VecNormalize (its statistics; no environment is attached)."""
+    try:
+        with path.open("rb") as f:
+            vecnormalize = pickle.load(f)  # noqa: S301 - SB3's own format, a file the user names
+    except Exception as exc:
+        raise UsageError(f"{path} is not a readable VecNormalize file ({type(exc).__name__})") from exc
+    if not hasattr(vecnormalize, "obs_rms"):
+        raise UsageError(f"{path} is not an SB3 VecNormalize file (it has no obs_rms)")
+    return vecnormalize
+
+
+def _architecture(model, algo: str, path: Path) -> dict[str, str]:
+    kwargs = dict(model.policy_kwargs or {})
+    if kwargs.get("use_sde"):
+        raise UsageError(f"{path}: SB3 models trained with use_sde are not supported")
+    unknown = sorted(set(kwargs) - set(ACTOR_KWARGS) - set(TRAINING_KWARGS) - {"use_sde"})
+    if unknown:
+        raise UsageError(f"{path}: SB3 policy_kwargs {', '.join(unknown)} are not supported; supported: "
+                         f"{', '.join(ACTOR_KWARGS + TRAINING_KWARGS)}")
+    out = {"algo": algo}
+    if "net_arch" in kwargs:
+        out["net_arch"] = json.dumps(kwargs["net_arch"])
+    if "activation_fn" in kwargs:
+        names = {cls: name for name, cls in ACTIVATION_MODULES.items()}
+        if kwargs["activation_fn"] not in names:
+            raise UsageError(f"{path}: activation {kwargs['activation_fn']!r} is not supported; supported: "
+                             f"{', '.join(ACTIVATION_MODULES)}")
+        out["activation"] = names[kwargs["activation_fn"]]
+    return out
+
+
+def _check_spaces(model, spec, path: Path) -> None:
+    expected = observation_space(spec)
+    got = model.observation_space
+    if type(got) is not type(expected) or (
+            got.shape != expected.shape if spec.obs_mode == "state"
+            else {k: s.shape for k, s in got.spaces.items()} != {k: s.shape for k, s in expected.spaces.items()}):
+        raise UsageError(f"{path} observes {got}, not task {spec.task!r}'s {spec.obs_mode} view {expected}: train it "
+                         f"on vita_bench.wrappers.make_sb3_env({spec.task!r}, obs={spec.obs_mode!r})")
+    actions = model.action_space
+    if getattr(actions, "shape", None) != (spec.action_dim,) or not (
+            np.all(actions.low == -1.0) and np.all(actions.high == 1.0)):
+        raise UsageError(f"{path} acts in {actions}, not in [-1, 1]^{spec.action_dim}: train it on "
+                         f"vita_bench.wrappers.make_sb3_env({spec.task!r}) (actions rescaled to [-1, 1])")
+
+
+def _stats(task: str, obs_mode: str, vecnormalize, path: Path) -> tuple[dict, float | None]:
+    """Normalization statistics as min/max pairs (the ``min_max`` normalizer maps mean +- std to +-1)."""
+    t = get_task(task)
+    dims = {"agent_pos": t.state_dim, "environment_state": t.env_state_dim}
+    keys = state_keys(obs_mode)
+    size = sum(dims[k] for k in keys)
+    mean, std, clip = np.zeros(size), np.ones(size), None
+    if vecnormalize is not None and vecnormalize.norm_obs:
+        rms = vecnormalize.obs_rms
+        if isinstance(rms, dict):
+            if set(rms) != {"agent_pos"}:
+                raise UsageError(f"{path} normalizes {', '.join(sorted(rms))}; an image model may normalize "
+                                 "only agent_pos (norm_obs_keys=['agent_pos'])")
+            rms = rms["agent_pos"]
+        if rms.mean.shape != (size,):
+            raise UsageError(f"{path} holds statistics of {rms.mean.shape[0]} values; task {task!r} in {obs_mode} "
+                             f"mode has {size}")
+        epsilon = getattr(vecnormalize, "epsilon", VN_EPSILON_DEFAULT)
+        mean = np.asarray(rms.mean, dtype=np.float64)
+        std = np.sqrt(np.asarray(rms.var, dtype=np.float64) + epsilon)
+        clip = float(vecnormalize.clip_obs)
+    half = std - EPS / 2  # the normalizer divides by the half range + EPS / 2
+    stats, start = {}, 0
+    for key in keys:
+        m, h = mean[start:start + dims[key]], half[start:start + dims[key]]
+        stats[key] = {"mean": m.tolist(), "std": h.tolist(), "min": (m - h).tolist(), "max": (m + h).tolist()}
+        start += dims[key]
+    low, high = task_action_bounds(task)
+    stats["action"] = {"mean": ((low + high) / 2).tolist(), "std": ((high - low) / 2).tolist(),
+                       "min": low.tolist(), "max": high.tolist()}
+    return stats, clip
+
+
+def task_action_bounds(task: str) -> tuple[np.ndarray, np.ndarray]:
+    """The task's action bounds, read from its environment (built without rendering)."""
+    from vita_bench.envs import make_env
+
+    env = make_env(task, render_pixels=False)
+    try:
+        return np.asarray(env.action_space.low, np.float64), np.asarray(env.action_space.high, np.float64)
+    finally:
+        env.close()
+
+
+def find_vecnormalize(model_path: Path, named: str | Path | None) -> Path | None:
+    """The VecNormalize file named, else ``vecnormalize.pkl`` beside the model, else none."""
+    if named is not None:
+        named = Path(named)
+        if not named.is_file():
+            raise UsageError(f"VecNormalize file {named} does not exist")
+        return named
+    beside = model_path.with_name(VECNORMALIZE_FILE)
+    return beside if beside.is_file() else None
+
+
+def import_sb3_model(model_path: str | Path, task: str, algo: str, obs_mode: str | None = None,
+                     vecnormalize: str | Path | None = None, run: RunSpec | None = None) -> Checkpoint:
+    """An SB3 model file as a checkpoint of the ``sb3`` policy (for ``task``; obs mode read from the model).
+
+    ``run``: the identity of the run that trained the model (``vita-bench rl``); by default the model
+    counts as imported, named by the SHA-256 of its file(s).
+    """
+    model_path = Path(model_path)
+    get_task(task)
+    SB3Config(algo=algo)  # refuses an unknown algorithm before loading anything
+    model = load_model(model_path, algo)
+    held = "image" if hasattr(model.observation_space, "spaces") else "state"
+    if obs_mode is not None and obs_mode != held:
+        raise UsageError(f"{model_path} is a {held}-observation model; --obs {obs_mode} contradicts it")
+    spec = make_policy_spec(task, held, SB3Policy)
+    _check_spaces(model, spec, model_path)
+    vn_path = find_vecnormalize(model_path, vecnormalize)
+    stats, clip = _stats(task, held, load_vecnormalize(vn_path) if vn_path else None, vn_path)
+    config = SB3Config(**_architecture(model, algo, model_path), clip_obs=clip)
+    policy = SB3Policy(config, spec)
+    policy.copy_from(model.policy)
+    runner = PolicyRunner(policy, stats)
+    overrides = canonical_overrides(SB3Config, None, config)
+    if run is None:
+        files = [model_path] + ([vn_path] if vn_path else [])
+        run = RunSpec(task=task, policy="sb3", variant="default", obs_mode=held, preset=None, overrides=overrides,
+                      seed=int(model.seed or 0), steps=max(1, int(model.num_timesteps)),
+                      batch_size=int(getattr(model, "batch_size", None) or 1), demos=None,
+                      rl=RLSpec(algo=algo, source="imported", model_sha256=_sha256(files)))
+    elif (run.task, run.obs_mode, run.overrides) != (task, held, overrides):
+        raise UsageError(f"{model_path} is not the model of run {run.run_id} (its task, obs mode or network differ)")
+    state = {k: v.detach().clone() for k, v in runner.state_dict().items()}
+    return Checkpoint(run=run, config=dataclasses.asdict(config), stats=stats, model=state,
+                      step=max(1, int(model.num_timesteps)))
+
