@@ -153,7 +153,7 @@ def evaluate_checkpoint(
         row_id=row_id,
         time=datetime.now(timezone.utc).isoformat(timespec="seconds"),
         run_id=run.run_id, config_id=run.config_id,
-        task=run.task, policy=run.policy, variant=run.variant, obs_mode=run.obs_mode, preset=run.preset or "paper",
+        task=run.task, policy=run.policy, variant=run.variant, obs_mode=run.obs_mode, preset=run.preset or ("paper" if run.demos else ""),
         overrides=run.overrides_text, seed=run.seed, steps=run.steps, batch_size=run.batch_size,
         demo_episodes=run.demos.episodes if run.demos else None, demo_seed=run.demos.seed if run.demos else None,
         demo_store=(run.demos.store or "") if run.demos else "", origin=run.origin,

@@ -51,7 +51,7 @@ def _summarize(group: pd.DataFrame) -> pd.Series:
 def leaderboard(results: pd.DataFrame) -> pd.DataFrame:
     """Mean and std over seeds per configuration, protocol and device, with a 95% interval."""
     frame = results.sort_values("time").drop_duplicates(["run_id", "protocol_id", "device"], keep="last")
-    frame = frame.fillna({c: "" for c in ("overrides", "demo_store", "metric_name")})
+    frame = frame.fillna({c: "" for c in ("preset", "overrides", "demo_store", "metric_name")})
     rows = [(*key, _summarize(group)) for key, group in frame.groupby(GROUP, sort=False, dropna=False)]
     table = pd.DataFrame([{**dict(zip(GROUP, key)), **series} for *key, series in rows])
     if table.empty:
@@ -64,7 +64,7 @@ def leaderboard(results: pd.DataFrame) -> pd.DataFrame:
 
 
 COMPACT = {
-    "task": "task", "policy": "policy", "variant": "variant", "obs_mode": "obs", "preset": "preset",
+    "task": "task", "policy": "policy", "origin": "origin", "variant": "variant", "obs_mode": "obs", "preset": "preset",
     "overrides": "overrides", "steps": "steps", "seeds": "seeds", "episodes_per_seed": "episodes",
     "success_rate_mean": "success", "success_rate_std": "std", "success_ci_low": "ci low",
     "success_ci_high": "ci high", "latency_ms_median_mean": "latency ms", "device": "device",

@@ -25,7 +25,7 @@ class ResultRow:
     variant: str
     obs_mode: str
     preset: str
-    """``paper`` when no preset was given."""
+    """``paper`` when no preset was given; empty for an RL run."""
     overrides: str
     """Canonical ``key=value`` pairs that differ from the preset, space-separated."""
     seed: int

@@ -1,0 +1,48 @@
+"""vita_bench.load_policy: a checkpoint acting on raw observations with its action queue, SB3-style."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from cli_helpers import vita_state
+from stable_baselines3.common.evaluation import evaluate_policy
+from stable_baselines3.common.monitor import Monitor
+
+import vita_bench
+from vita_bench.cli import main
+from vita_bench.envs import make_env
+from vita_bench.wrappers import make_sb3_env
+
+
+@pytest.fixture(scope="module")
+def vita_checkpoint(tmp_path_factory, pusht_store_path):
+    runs = tmp_path_factory.mktemp("runs")
+    assert main(["train", *vita_state(pusht_store_path, 2), "--runs", str(runs), "--eval-every", "0"]) == 0
+    return next(runs.glob("PushT/*/last.pt"))
+
+
+def test_queue_executes_each_chunk_for_n_action_steps(vita_checkpoint):
+    policy = vita_bench.load_policy(vita_checkpoint)
+    calls = []
+    predict = policy.runner.predict_actions
+    policy.runner.predict_actions = lambda obs: calls.append(len(obs["state"])) or predict(obs)
+    env = make_env("PushT", render_pixels=False)
+    obs, _ = env.reset(seed=0)
+    steps = policy.runner.spec.n_action_steps
+    for _ in range(steps + 1):
+        action, state = policy.predict(obs)
+        assert action.shape == (2,) and state is None
+        obs, *_ = env.step(action)
+    assert calls == [1, 1]  # one chunk per n_action_steps actions
+    policy.predict(obs, episode_start=np.array([True]))  # a new episode drops the rest of the chunk
+    assert calls == [1, 1, 1]
+    # the state vector of make_sb3_env's state view is accepted too (its actions stay in task units)
+    vector, _ = make_sb3_env("PushT", "state").reset(seed=0)
+    assert policy.predict(vector)[0].shape == (2,)
+
+
+def test_sb3_evaluate_policy_runs_a_vita_checkpoint(vita_checkpoint):
+    policy = vita_bench.load_policy(vita_checkpoint)
+    env = Monitor(make_env("PushT", render_pixels=False, max_episode_steps=40))
+    rewards, lengths = evaluate_policy(policy, env, n_eval_episodes=2, return_episode_rewards=True)
+    assert lengths == [40, 40] and all(0.0 <= r <= 40.0 for r in rewards)

@@ -1,0 +1,54 @@
+"""`vita-bench rl`: SB3 trains on a task's reward, saves the run layout, and the evaluator writes its row."""
+
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+from cli_helpers import one_error_line
+
+from vita_bench.cli import main
+from vita_bench.rl.hyperparams import resolve
+from vita_bench.rl.train import plan_rl
+from vita_bench.training.checkpoint import Checkpoint
+
+QUICK = ["--episodes", "1", "--envs", "1", "--vectorization", "sync", "--quiet"]
+TINY_PPO = ["--set", "n_envs=2", "--set", "n_steps=64", "--set", "batch_size=64", "--set", "n_epochs=1",
+            "--set", "policy_kwargs={net_arch: [16], activation_fn: tanh}"]
+
+
+def test_ppo_on_state_and_pixels_trains_saves_and_gets_a_row(workdir, capsys):
+    assert main(["rl", "--algo", "ppo", "--task", "PushT", *TINY_PPO, "--set", "n_timesteps=256", *QUICK]) == 0
+    assert main(["rl", "--algo", "ppo", "--task", "PushT", "--obs", "image", *TINY_PPO, "--set", "n_timesteps=128",
+                 *QUICK]) == 0
+    state_dir, image_dir = (next(workdir.glob(f"runs/PushT/sb3-ppo-{obs}-seed0-*")) for obs in ("state", "image"))
+    for directory in (state_dir, image_dir):
+        assert {p.name for p in directory.iterdir()} >= {"model.zip", "vecnormalize.pkl", "progress.csv", "last.pt"}
+    ckpt = Checkpoint.load(state_dir / "last.pt")
+    assert ckpt.run.rl.source == "trained" and ckpt.run.steps == 256 and ckpt.step >= 256
+    assert ckpt.config["net_arch"] == "[16]" and ckpt.config["activation"] == "tanh"
+    rows = pd.read_csv(workdir / "results" / "results.csv")
+    assert rows.origin.tolist() == ["ppo-trained"] * 2 and rows.obs_mode.tolist() == ["state", "image"]
+    assert rows.run_id.tolist() == [ckpt.run.run_id, Checkpoint.load(image_dir / "last.pt").run.run_id]
+    capsys.readouterr()
+    # the same flags name the same run: found complete, evaluated again, not retrained
+    assert main(["rl", "--algo", "ppo", "--task", "PushT", *TINY_PPO, "--set", "n_timesteps=256", *QUICK]) == 0
+    assert "not retraining" in capsys.readouterr().out
+
+
+def test_hyperparameters_come_from_the_yaml_and_set_changes_the_run():
+    base = plan_rl("PushT", "sac", "state", 0)
+    assert base.hyperparameters.values["buffer_size"] == 300000 and base.spec.steps == 300000
+    changed = plan_rl("PushT", "sac", "state", 0, {"gamma": "0.98"})
+    assert changed.spec.run_id != base.spec.run_id and changed.spec.rl.hyperparameters != base.spec.rl.hyperparameters
+    assert resolve("ppo", "CloseBox").reward == "dense" and resolve("ppo", "PushT").reward == "env"
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--set", "gama=0.9"], "unknown ppo hyperparameter gama"),
+    (["--set", "reward=shaped"], "valid values: env, dense"),
+    (["--set", "policy_kwargs={features_extractor_class: x}"], "bad policy_kwargs"),
+    (["--set", "n_timesteps=0"], "expected a number >= 1"),
+])
+def test_bad_rl_input_is_one_line(workdir, capsys, extra, message):
+    assert main(["rl", "--algo", "ppo", "--task", "PushT", *extra, *QUICK]) == 2
+    assert message in one_error_line(capsys)

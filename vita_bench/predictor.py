@@ -1,0 +1,97 @@
+"""Load a checkpoint and act: ``vita_bench.load_policy(path).predict(obs)``, SB3's predictor shape.
+
+The returned :class:`CheckpointPredictor` runs any vita-bench checkpoint (VITA, FM, DP, ACT, a plugin,
+an imported SB3 model) on raw environment observations, executing each predicted chunk for
+``n_action_steps`` steps before predicting again (receding horizon, as in evaluation). Its
+``predict(obs, state, episode_start, deterministic)`` has the signature of SB3 models, so
+``stable_baselines3.common.evaluation.evaluate_policy`` runs vita-bench policies::
+
+    from stable_baselines3.common.evaluation import evaluate_policy
+    import vita_bench
+    from vita_bench.envs import make_env
+
+    policy = vita_bench.load_policy("runs/PushT/<run>/last.pt")
+    env = make_env("PushT", render_pixels=False)  # a state-mode checkpoint; image mode: see FlattenPixels
+    mean_reward, std_reward = evaluate_policy(policy, env, n_eval_episodes=5)
+
+Actions are in the task's own units (use an environment without :func:`vita_bench.wrappers.unit_actions`).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from vita_bench.datasets.observation import policy_observation
+from vita_bench.envs import get_task
+from vita_bench.errors import UsageError
+from vita_bench.wrappers import pixels_key
+
+
+class CheckpointPredictor:
+    """A checkpoint's policy with one action queue per environment (rows of a batched observation)."""
+
+    def __init__(self, runner, task: str, obs_mode: str):
+        self.runner = runner
+        self.task, self.obs_mode = task, obs_mode
+        self.camera = get_task(task).camera
+        self._queues: list[deque] = []
+
+    def reset(self) -> None:
+        """Forget every queued action (call at the start of each episode when not passing ``episode_start``)."""
+        self._queues = []
+
+    def _policy_observation(self, obs: Any) -> tuple[dict[str, np.ndarray], bool]:
+        """Raw, flattened (:class:`~vita_bench.wrappers.FlattenPixels`) or state-vector observations ->
+        the policy's batch, and whether ``obs`` was a single (unbatched) observation."""
+        if not isinstance(obs, dict):  # the state vector of vita_bench.wrappers.PolicyState
+            if self.obs_mode != "state":
+                raise UsageError(f"an image-mode policy needs dict observations with pixels, got {type(obs).__name__}")
+            state = np.asarray(obs, dtype=np.float32)
+            single = state.ndim == 1
+            return {"state": state[None] if single else state}, single
+        single = np.asarray(obs["agent_pos"]).ndim == 1
+        if self.obs_mode == "image" and "pixels" not in obs:
+            key = pixels_key(self.camera)
+            if key not in obs:
+                raise UsageError(f"the policy sees camera {self.camera!r}: give obs['pixels'][{self.camera!r}] "
+                                 f"or obs[{key!r}]")
+            obs = {**obs, "pixels": {self.camera: obs[key]}}
+        batch = policy_observation(obs, self.obs_mode, self.camera)
+        return ({k: v[None] for k, v in batch.items()} if single else batch), single
+
+    def predict(self, observation: Any, state: Any = None, episode_start: np.ndarray | None = None,
+                deterministic: bool = True) -> tuple[np.ndarray, Any]:
+        """Next action per environment, ``(B, action_dim)`` (``(action_dim,)`` for one unbatched
+        observation), and ``state`` unchanged (the queues live here).
+
+        ``episode_start[i]`` clears environment i's queue. ``deterministic`` has no effect: each policy
+        acts as it does in evaluation (a stochastic one draws its inference noise).
+        """
+        batch, single = self._policy_observation(observation)
+        n = len(batch["state"])
+        if len(self._queues) != n:
+            self._queues = [deque() for _ in range(n)]
+        if episode_start is not None:
+            for i in np.flatnonzero(np.asarray(episode_start, dtype=bool)):
+                self._queues[i].clear()
+        need = [i for i in range(n) if not self._queues[i]]
+        if need:
+            chunks = self.runner.predict_actions({k: v[need] for k, v in batch.items()})
+            for row, i in enumerate(need):
+                self._queues[i].extend(chunks[row])
+        actions = np.stack([self._queues[i].popleft() for i in range(n)]).astype(np.float32)
+        return (actions[0] if single else actions), state
+
+
+def load_policy(checkpoint: str | Path, device: str = "cpu") -> CheckpointPredictor:
+    """A vita-bench checkpoint (``last.pt``, ``best.pt``, an imported SB3 model's) ready to act."""
+    from vita_bench.policies.runner import resolve_device
+    from vita_bench.training.checkpoint import Checkpoint
+
+    ckpt = Checkpoint.load(checkpoint)
+    runner = ckpt.build_runner().to(resolve_device(device))
+    return CheckpointPredictor(runner, ckpt.run.task, ckpt.run.obs_mode)

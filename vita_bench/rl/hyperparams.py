@@ -1,0 +1,120 @@
+"""Per-task RL hyperparameters: ``hyperparams/<algo>.yml`` in the package, keyed by task.
+
+The rl-baselines3-zoo convention: an entry holds ``n_envs``, ``n_timesteps``, ``policy_kwargs``
+and ``normalize`` (``true``, ``false`` or VecNormalize's keyword arguments), vita-bench's ``reward``
+(:mod:`vita_bench.rl.rewards`), and every other key is an argument of the SB3 algorithm.
+``--set KEY=VALUE`` overrides a key (the value is read as YAML: ``--set gamma=0.98``,
+``--set "policy_kwargs={net_arch: [64, 64]}"``).
+"""
+
+from __future__ import annotations
+
+import inspect
+from dataclasses import dataclass
+from importlib import resources
+from typing import Any
+
+import yaml
+
+from vita_bench.errors import UsageError
+from vita_bench.policies.sb3.modeling import ACTIVATION_MODULES, algorithm_class
+from vita_bench.rl import RL_ALGOS
+from vita_bench.rl.rewards import REWARDS
+from vita_bench.runspec import short_hash
+
+META_KEYS = ("n_envs", "n_timesteps", "policy_kwargs", "normalize", "reward")
+POLICY_KWARGS = ("net_arch", "activation_fn", "log_std_init", "ortho_init", "n_critics")
+
+
+@dataclass(frozen=True)
+class Hyperparameters:
+    algo: str
+    task: str
+    values: dict[str, Any]
+    """The resolved entry (YAML file, then ``--set``)."""
+
+    @property
+    def n_envs(self) -> int:
+        return int(self.values.get("n_envs", 1))
+
+    @property
+    def n_timesteps(self) -> int:
+        return int(float(self.values["n_timesteps"]))
+
+    @property
+    def reward(self) -> str:
+        return str(self.values.get("reward", "env"))
+
+    @property
+    def normalize(self) -> dict[str, Any] | None:
+        """VecNormalize's keyword arguments, or ``None`` for no VecNormalize."""
+        value = self.values.get("normalize", False)
+        if value is True:
+            return {}
+        return dict(value) if value else None
+
+    @property
+    def policy_kwargs(self) -> dict[str, Any]:
+        """SB3's ``policy_kwargs`` (the activation by name -> its torch class)."""
+        kwargs = dict(self.values.get("policy_kwargs") or {})
+        if "activation_fn" in kwargs:
+            kwargs["activation_fn"] = ACTIVATION_MODULES[kwargs["activation_fn"]]
+        return kwargs
+
+    @property
+    def algorithm_kwargs(self) -> dict[str, Any]:
+        return {k: v for k, v in self.values.items() if k not in META_KEYS}
+
+    @property
+    def identity(self) -> str:
+        """A hash of the entry: two runs with equal hyperparameters share it."""
+        return short_hash({"algo": self.algo, **self.values})
+
+
+def load_table(algo: str) -> dict[str, Any]:
+    if algo not in RL_ALGOS:
+        raise UsageError(f"unknown RL algorithm {algo!r}; valid: {', '.join(RL_ALGOS)}")
+    text = resources.files("vita_bench.rl").joinpath("hyperparams", f"{algo}.yml").read_text()
+    return yaml.safe_load(text)
+
+
+def _parse(key: str, raw: str) -> Any:
+    try:
+        return yaml.safe_load(raw)
+    except yaml.YAMLError as exc:
+        raise UsageError(f"bad value {raw!r} for {key}: not YAML ({str(exc).splitlines()[0]})") from None
+
+
+def resolve(algo: str, task: str, overrides: dict[str, str] | None = None) -> Hyperparameters:
+    """The task's entry with ``--set`` overrides, every key checked against the algorithm."""
+    table = load_table(algo)
+    if task not in table:
+        raise UsageError(f"no {algo} hyperparameters for task {task!r}; tasks with some: {', '.join(table)}")
+    values = dict(table[task])
+    for key, raw in (overrides or {}).items():
+        values[key] = _parse(key, raw)
+    check(algo, task, values)
+    return Hyperparameters(algo, task, values)
+
+
+def check(algo: str, task: str, values: dict[str, Any]) -> None:
+    accepted = set(inspect.signature(algorithm_class(algo).__init__).parameters) - {"self", "policy", "env"}
+    unknown = sorted(set(values) - set(META_KEYS) - accepted)
+    if unknown:
+        raise UsageError(f"unknown {algo} hyperparameter {', '.join(unknown)}; valid: "
+                         f"{', '.join(sorted(set(META_KEYS) | accepted))}")
+    if "n_timesteps" not in values:
+        raise UsageError(f"the {algo} entry of {task} has no n_timesteps")
+    for key in ("n_envs", "n_timesteps"):
+        if not isinstance(values.get(key, 1), (int, float)) or float(values.get(key, 1)) < 1:
+            raise UsageError(f"bad value {values.get(key)!r} for {key}: expected a number >= 1")
+    if values.get("reward", "env") not in REWARDS:
+        raise UsageError(f"bad value {values['reward']!r} for reward; valid values: {', '.join(REWARDS)}")
+    normalize = values.get("normalize", False)
+    if not isinstance(normalize, (bool, dict)):
+        raise UsageError(f"bad value {normalize!r} for normalize: expected true, false or VecNormalize arguments")
+    kwargs = values.get("policy_kwargs") or {}
+    if not isinstance(kwargs, dict) or set(kwargs) - set(POLICY_KWARGS):
+        raise UsageError(f"bad policy_kwargs {kwargs!r}: expected a mapping of {', '.join(POLICY_KWARGS)}")
+    if "activation_fn" in kwargs and kwargs["activation_fn"] not in ACTIVATION_MODULES:
+        raise UsageError(f"bad activation_fn {kwargs['activation_fn']!r}; valid: {', '.join(ACTIVATION_MODULES)}")

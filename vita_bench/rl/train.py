@@ -1,0 +1,165 @@
+"""``vita-bench rl``: train an SB3 agent on a task's reward, save it in the run layout, evaluate it.
+
+A run is named like any other (:class:`~vita_bench.runspec.RunSpec` with an
+:class:`~vita_bench.runspec.RLSpec` instead of demos: algorithm, hyperparameters' hash, reward) and
+lives in ``runs/<task>/<run name>/``: SB3's ``model.zip`` and ``vecnormalize.pkl``, SB3's learning
+curve ``progress.csv``, and ``last.pt``, the model as a checkpoint of the ``sb3`` policy, which
+``vita-bench eval`` and the leaderboard read like any other.
+"""
+
+from __future__ import annotations
+
+import inspect
+import json
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from vita_bench.datasets.observation import check_obs_mode
+from vita_bench.envs import get_task
+from vita_bench.errors import UsageError
+from vita_bench.fileio import atomic_write
+from vita_bench.policies.config import canonical_overrides
+from vita_bench.policies.sb3.configuration import SB3Config
+from vita_bench.policies.sb3.importing import VECNORMALIZE_FILE, import_sb3_model
+from vita_bench.policies.sb3.modeling import algorithm_class
+from vita_bench.progress import progress_bar
+from vita_bench.rl.hyperparams import Hyperparameters, resolve
+from vita_bench.runspec import RLSpec, RunSpec
+from vita_bench.training.checkpoint import Checkpoint
+from vita_bench.wrappers import make_sb3_env
+
+MODEL_FILE = "model.zip"
+Say = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class RLRun:
+    spec: RunSpec
+    hyperparameters: Hyperparameters
+    config: SB3Config
+    """The ``sb3`` policy config the trained model will have."""
+
+
+@dataclass
+class RLResult:
+    checkpoint: Path
+    trained: bool
+    """False when the run directory already held the complete run."""
+    seconds: float
+
+
+def _default(algo: str, name: str):
+    return inspect.signature(algorithm_class(algo).__init__).parameters[name].default
+
+
+def plan_rl(task: str, algo: str, obs_mode: str = "state", seed: int = 0,
+            overrides: dict[str, str] | None = None) -> RLRun:
+    """Validate an RL run (task, algorithm, hyperparameters) and name it."""
+    get_task(task)
+    check_obs_mode(obs_mode)
+    hp = resolve(algo, task, overrides)
+    kwargs = hp.values.get("policy_kwargs") or {}
+    normalize = hp.normalize
+    config = SB3Config(
+        algo=algo, net_arch=json.dumps(kwargs["net_arch"]) if "net_arch" in kwargs else "",
+        activation=kwargs.get("activation_fn", ""),
+        clip_obs=float(normalize.get("clip_obs", 10.0)) if normalize is not None and normalize.get("norm_obs", True)
+        else None)
+    spec = RunSpec(task=task, policy="sb3", variant="default", obs_mode=obs_mode, preset=None,
+                   overrides=canonical_overrides(SB3Config, None, config), seed=seed, steps=hp.n_timesteps,
+                   batch_size=int(hp.values.get("batch_size", _default(algo, "batch_size"))), demos=None,
+                   rl=RLSpec(algo=algo, source="trained", hyperparameters=hp.identity, reward=hp.reward))
+    return RLRun(spec, hp, config)
+
+
+def _progress_callback(total: int, desc: str, enabled: bool):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class ProgressBar(BaseCallback):
+        """A vita-bench progress bar with the recent episodes' success rate and return."""
+
+        def _on_training_start(self) -> None:
+            self.bar = progress_bar(total=total, desc=desc, unit="step", disable=not enabled)
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.training_env.num_envs)
+            if self.model.ep_info_buffer:
+                success = self.model.ep_success_buffer
+                self.bar.set_postfix(refresh=False, ret=f"{np.mean([e['r'] for e in self.model.ep_info_buffer]):.2f}",
+                                     **({"success": f"{np.mean(success):.0%}"} if success else {}))
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+
+    return ProgressBar()
+
+
+def make_training_env(run: RLRun):
+    """The run's vectorized training environment (monitored; VecNormalize when its entry says so)."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    spec, hp = run.spec, run.hyperparameters
+    venv = make_vec_env(lambda: make_sb3_env(spec.task, spec.obs_mode, reward=hp.reward), n_envs=hp.n_envs,
+                        seed=spec.seed, monitor_kwargs={"info_keywords": ("is_success",)})
+    if hp.normalize is None:
+        return venv
+    kwargs = {"gamma": hp.values.get("gamma", _default(spec.rl.algo, "gamma")), **hp.normalize}
+    if spec.obs_mode == "image":
+        kwargs.setdefault("norm_obs_keys", ["agent_pos"])  # images are scaled by the policy itself
+    return VecNormalize(venv, **kwargs)
+
+
+def complete_checkpoint(run: RLRun, directory: Path) -> Path | None:
+    last = directory / "last.pt"
+    if not last.exists():
+        return None
+    held = Checkpoint.load(last).run
+    if held != run.spec:
+        raise UsageError(run.spec.mismatch(held, str(last)))
+    return last
+
+
+def train_rl(run: RLRun, directory: str | Path, device: torch.device = torch.device("cpu"),
+             progress: bool = True, say: Say = print) -> RLResult:
+    """Train the run (or find it complete in ``directory``) and save it as model.zip + last.pt."""
+    from stable_baselines3.common.logger import configure
+
+    directory = Path(directory)
+    last = complete_checkpoint(run, directory)
+    if last is not None:
+        say(f"run {run.spec.run_id} is complete in {directory}: not retraining")
+        return RLResult(last, False, 0.0)
+    spec, hp = run.spec, run.hyperparameters
+    directory.mkdir(parents=True, exist_ok=True)
+    say(f"training {spec.describe()} on {device} -> {directory}")
+    venv = make_training_env(run)
+    try:
+        model = algorithm_class(spec.rl.algo)(
+            "MlpPolicy" if spec.obs_mode == "state" else "MultiInputPolicy", venv, seed=spec.seed, device=device,
+            policy_kwargs=hp.policy_kwargs, verbose=0, **hp.algorithm_kwargs)
+    except (TypeError, ValueError, AssertionError) as exc:  # SB3 checks its arguments with asserts
+        raise UsageError(f"{spec.rl.algo} cannot run with these hyperparameters ({type(exc).__name__}: {exc})") from exc
+    model.set_logger(configure(str(directory), ["csv"]))  # the learning curve: progress.csv
+    t0 = time.perf_counter()
+    model.learn(total_timesteps=hp.n_timesteps,
+                callback=_progress_callback(hp.n_timesteps, f"{spec.rl.algo} {spec.task}", progress))
+    seconds = time.perf_counter() - t0
+
+    def save_model(tmp: Path) -> None:
+        with tmp.open("wb") as f:
+            model.save(f)
+
+    model_path = atomic_write(directory / MODEL_FILE, save_model)
+    statistics = None
+    if hp.normalize is not None:
+        statistics = atomic_write(directory / VECNORMALIZE_FILE, lambda tmp: venv.save(str(tmp)))
+    venv.close()
+    ckpt = import_sb3_model(model_path, spec.task, spec.rl.algo, spec.obs_mode, statistics, run=spec)
+    return RLResult(ckpt.save(directory / "last.pt"), True, seconds)
