@@ -6,9 +6,11 @@ import numpy as np
 import pandas as pd
 import pytest
 from cli_helpers import one_error_line
-from sb3_helpers import tiny_ppo
+from sb3_helpers import tiny_model
 
 from vita_bench.cli import main
+from vita_bench.datasets.observation import policy_observation
+from vita_bench.envs import make_env
 from vita_bench.policies.sb3.importing import import_sb3_model
 from vita_bench.wrappers import make_sb3_env
 
@@ -18,28 +20,31 @@ QUICK_EVAL = ["--episodes", "1", "--envs", "1", "--vectorization", "sync", "--qu
 @pytest.fixture(scope="module")
 def ppo_dir(tmp_path_factory):
     directory = tmp_path_factory.mktemp("sb3") / "ppo"
-    tiny_ppo(directory)
+    tiny_model(directory)
     return directory
 
 
-def test_imported_model_acts_exactly_as_sb3_does(ppo_dir):
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
-
-    model = PPO.load(ppo_dir / "model.zip")
-    venv = VecNormalize.load(str(ppo_dir / "vecnormalize.pkl"), DummyVecEnv([lambda: make_sb3_env("PushT")]))
+@pytest.mark.parametrize("algo, obs", [("ppo", "state"), ("sac", "state"), ("ppo", "image")])
+def test_imported_model_acts_exactly_as_sb3_does(tmp_path, algo, obs):
+    model, venv = tiny_model(tmp_path, algo, obs)
     venv.training = False
-    ckpt = import_sb3_model(ppo_dir / "model.zip", "PushT", "ppo")  # finds vecnormalize.pkl beside it
+    ckpt = import_sb3_model(tmp_path / "model.zip", "PushT", algo)  # finds vecnormalize.pkl beside it
+    assert ckpt.run.obs_mode == obs and ckpt.config["algo"] == algo
     runner = ckpt.build_runner()
-    env = make_sb3_env("PushT")
-    obs = venv.reset()
-    for _ in range(5):
-        theirs, _ = model.predict(obs, deterministic=True)
-        ours = runner.predict_actions({"state": venv.get_original_obs()})[:, 0]
-        np.testing.assert_allclose(ours, [env.action(a) for a in theirs], rtol=1e-5, atol=1e-3)
-        obs, *_ = venv.step(theirs)
-    assert ckpt.run.demos is None and ckpt.run.rl.algo == "ppo" and ckpt.run.origin == "ppo-imported"
+    raw, view = make_env("PushT", render_pixels=obs == "image"), make_sb3_env("PushT", obs)
+    for seed in range(3):
+        raw_obs, _ = raw.reset(seed=seed)
+        view_obs, _ = view.reset(seed=seed)
+        batch = view_obs[None] if obs == "state" else {k: v[None] for k, v in view_obs.items()}
+        theirs, _ = model.predict(venv.normalize_obs(batch), deterministic=True)
+        ours = runner.predict_actions(policy_observation(batched(raw_obs), obs, "top"))[0, 0]
+        np.testing.assert_allclose(ours, view.action(theirs[0]), rtol=1e-5, atol=1e-3)
+    assert ckpt.run.demos is None and ckpt.run.rl.algo == algo and ckpt.run.origin == f"{algo}-imported"
     assert len(ckpt.run.rl.model_sha256) == 16 and ckpt.config["clip_obs"] == 10.0
+
+
+def batched(obs: dict) -> dict:
+    return {k: batched(v) if isinstance(v, dict) else v[None] for k, v in obs.items()}
 
 
 def test_sb3_model_gets_a_results_row_and_a_leaderboard_row(workdir, ppo_dir, capsys):
