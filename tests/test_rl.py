@@ -38,6 +38,8 @@ def test_ppo_on_state_and_pixels_trains_saves_and_gets_a_row(workdir, capsys):
 def test_hyperparameters_come_from_the_yaml_and_set_changes_the_run():
     base = plan_rl("PushT", "sac", "state", 0)
     assert base.hyperparameters.values["buffer_size"] == 300000 and base.spec.steps == 300000
+    assert plan_rl("PushT", "sac", "state", 0, {"n_timesteps": "2e5"}).spec == \
+        plan_rl("PushT", "sac", "state", 0, {"n_timesteps": "200000"}).spec
     changed = plan_rl("PushT", "sac", "state", 0, {"gamma": "0.98"})
     assert changed.spec.run_id != base.spec.run_id and changed.spec.rl.hyperparameters != base.spec.rl.hyperparameters
     assert resolve("ppo", "CloseBox").reward == "dense" and resolve("ppo", "PushT").reward == "env"

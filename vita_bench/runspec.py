@@ -5,8 +5,8 @@ preset and canonical overrides), observation mode, seed, step budget, batch size
 Its ``run_id`` (a hash of the canonical form) names the run directory and is stored in the
 checkpoint and in every results row; ``config_id`` is the same hash without the seed, the key the
 leaderboard averages seeds under. A reinforcement-learning run has no demos: its :class:`RLSpec`
-(algorithm, reward, hyperparameters or the imported model file, a residual's base) takes their place. An :class:`EvalProtocol` names what decides an evaluation's
-outcome distribution (episodes, seeds, checkpoint, precision); how the rollouts were executed
+(algorithm, reward, hyperparameters or the imported model file) takes their place. An
+:class:`EvalProtocol` names what decides an evaluation's outcome distribution (episodes, seeds, checkpoint, precision); how the rollouts were executed
 (worker count, vectorization, batching) is recorded beside it, since it does not change results.
 """
 
@@ -64,17 +64,15 @@ class RLSpec:
     hyperparameters: str = ""
     """Hash of the training hyperparameters (``vita-bench rl``: the YAML entry after ``--set``)."""
     reward: str = "env"
-    """The reward trained on: ``env`` (the task's own) or a dense shaping named by :mod:`vita_bench.rl`."""
-    residual_over: str = ""
-    """Run id of the frozen base policy a residual was trained over; empty otherwise."""
+    """The reward trained on: ``env`` (the task's own) or ``dense`` (:mod:`vita_bench.rl.rewards`)."""
 
     def __post_init__(self) -> None:
         if self.source not in ("trained", "imported"):
             raise UsageError(f"unknown RL source {self.source!r}; valid: trained, imported")
 
     def describe(self) -> str:
-        what = f"{self.algo} {self.source}" + (f" (file {self.model_sha256})" if self.model_sha256 else "")
-        return what + (f", residual over run {self.residual_over}" if self.residual_over else "")
+        return f"{self.algo} {self.source}" + (f" (file {self.model_sha256})" if self.model_sha256 else "") + \
+            (f", reward {self.reward}" if self.reward != "env" else "")
 
 
 @dataclass(frozen=True)
@@ -140,19 +138,14 @@ class RunSpec:
 
     @property
     def origin(self) -> str:
-        """What trained the weights: ``imitation``, or the RL algorithm and source (and a residual's base)."""
-        if self.rl is None:
-            return "imitation"
-        rl = self.rl
-        return f"{'residual-' if rl.residual_over else ''}{rl.algo}-{rl.source}" + \
-            (f"-over-{rl.residual_over}" if rl.residual_over else "")
+        """What trained the weights: ``imitation``, or the RL algorithm and source (``ppo-trained``)."""
+        return "imitation" if self.rl is None else f"{self.rl.algo}-{self.rl.source}"
 
     @property
     def name(self) -> str:
         """The run directory's name: readable fields, then the run id."""
         if self.rl is not None:
-            kind = f"residual-{self.rl.algo}" if self.rl.residual_over else self.rl.algo
-            return f"{self.policy}-{kind}-{self.obs_mode}-seed{self.seed}-{self.run_id}"
+            return f"{self.policy}-{self.rl.algo}-{self.obs_mode}-seed{self.seed}-{self.run_id}"
         return f"{self.policy}-{self.obs_mode}-{self.preset or 'paper'}-seed{self.seed}-{self.run_id}"
 
     def differences(self, other: "RunSpec") -> list[str]:

@@ -64,7 +64,8 @@ def leaderboard(results: pd.DataFrame) -> pd.DataFrame:
 
 
 COMPACT = {
-    "task": "task", "policy": "policy", "origin": "origin", "variant": "variant", "obs_mode": "obs", "preset": "preset",
+    "task": "task", "policy": "policy", "origin": "origin", "variant": "variant", "obs_mode": "obs",
+    "preset": "preset",
     "overrides": "overrides", "steps": "steps", "seeds": "seeds", "episodes_per_seed": "episodes",
     "success_rate_mean": "success", "success_rate_std": "std", "success_ci_low": "ci low",
     "success_ci_high": "ci high", "latency_ms_median_mean": "latency ms", "device": "device",

@@ -40,7 +40,7 @@ class ResultRow:
     """Fingerprint of a store given by path; empty for scripted demos."""
     origin: str
     """What trained the weights: ``imitation`` (demos), or an RL run: ``<algo>-trained`` (``vita-bench
-    rl``), ``<algo>-imported`` (an SB3 model file), ``residual-<algo>-trained-over-<base run id>``."""
+    rl``) or ``<algo>-imported`` (an SB3 model file)."""
     # the evaluation protocol (rows under different protocols are never merged)
     protocol_id: str
     eval_checkpoint: str

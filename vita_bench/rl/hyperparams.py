@@ -79,10 +79,15 @@ def load_table(algo: str) -> dict[str, Any]:
 
 
 def _parse(key: str, raw: str) -> Any:
+    """A ``--set`` value: a number in any spelling (``2e5`` is 200000, one run with ``200000``), else YAML."""
     try:
-        return yaml.safe_load(raw)
-    except yaml.YAMLError as exc:
-        raise UsageError(f"bad value {raw!r} for {key}: not YAML ({str(exc).splitlines()[0]})") from None
+        number = float(raw)
+    except ValueError:
+        try:
+            return yaml.safe_load(raw)
+        except yaml.YAMLError as exc:
+            raise UsageError(f"bad value {raw!r} for {key}: not YAML ({str(exc).splitlines()[0]})") from None
+    return int(number) if number.is_integer() and "." not in raw else number
 
 
 def resolve(algo: str, task: str, overrides: dict[str, str] | None = None) -> Hyperparameters:
