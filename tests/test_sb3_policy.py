@@ -56,6 +56,9 @@ def test_sb3_model_gets_a_results_row_and_a_leaderboard_row(workdir, ppo_dir, ca
     assert row.policy == "sb3" and row.origin == "ppo-imported" and row.obs_mode == "state"
     assert pd.isna(row.demo_episodes) and row.episodes == 1 and row.latency_ms_median > 0
     assert row.params_total > 0 and row.metric_name == "coverage"
+    # the imported checkpoint evaluates like any other, with or without --policy
+    imported = next(workdir.glob("runs/PushT/sb3-ppo-state-seed0-*/last.pt"))
+    assert main(["eval", "--policy", "sb3", "--checkpoint", str(imported), *QUICK_EVAL]) == 0
     assert main(["leaderboard"]) == 0
     board = pd.read_csv(workdir / "results" / "leaderboard.csv")
     assert board.policy.tolist() == ["sb3"] and board.origin.tolist() == ["ppo-imported"]

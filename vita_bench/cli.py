@@ -127,7 +127,8 @@ def _checkpoint_to_evaluate(args, protocol, execution) -> Path:
         if args.best:
             raise UsageError("--best evaluates a run's best.pt; give either --best with the run's flags or --checkpoint FILE")
         path = Path(args.checkpoint)
-        if args.policy is not None and hasattr(load_policy_class(args.policy), "import_checkpoint"):
+        if path.suffix != ".pt" and args.policy is not None and \
+                hasattr(load_policy_class(args.policy), "import_checkpoint"):  # a foreign file, e.g. model.zip
             from vita_bench.policies.config import parse_overrides
 
             path = pipeline.import_checkpoint(args.policy, path, args.task, args.obs, parse_overrides(args.set),
