@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from pathlib import Path
@@ -93,6 +94,26 @@ def cmd_policies(args) -> int:
     return 0
 
 
+def _video_request(args):
+    """``--videos N --videos-of WHICH`` as a checked VideoRequest, or None without ``--videos``."""
+    if not args.videos:
+        return None
+    from vita_bench.evaluation.video import VideoRequest
+
+    return VideoRequest(args.videos, args.videos_of).validate()
+
+
+def _add_video_args(p, what: str) -> None:
+    from vita_bench.evaluation.video import VIDEO_SELECTIONS
+
+    p.add_argument("--videos", type=positive_int, default=None, metavar="N",
+                   help=f"write mp4 videos of N {what} episodes (the task's cameras at viewing size; "
+                        "seed, outcome and length in the file name, seed and step drawn on each frame)")
+    p.add_argument("--videos-of", choices=VIDEO_SELECTIONS, default="first",
+                   help="which episodes --videos shows: the first, or the first failures or successes "
+                        "by episode index (default first)")
+
+
 def cmd_demos(args) -> int:
     from vita_bench.envs import get_task
     from vita_bench.pipeline import Execution, make_demos
@@ -117,8 +138,9 @@ def cmd_train(args) -> int:
     return 0
 
 
-def _checkpoint_to_evaluate(args, protocol, execution) -> Path:
-    """``--checkpoint`` (checked against any --policy/--task/--obs given), or the run the flags name."""
+def _checkpoint_to_evaluate(args, protocol, execution):
+    """``--checkpoint`` (checked against any --policy/--task/--obs given), or the run the flags name:
+    the checkpoint path and its RunSpec."""
     from vita_bench import pipeline
     from vita_bench.training.checkpoint import Checkpoint
 
@@ -133,7 +155,7 @@ def _checkpoint_to_evaluate(args, protocol, execution) -> Path:
                 raise UsageError(f"{path} holds a {run.obs_mode}-observation {run.policy!r} policy for task "
                                  f"{run.task!r}; {flag} {given} contradicts it")
         print(f"evaluating {path} ({run.describe()})")
-        return path
+        return path, run
     if args.policy is None or args.task is None:
         raise UsageError("eval needs --policy and --task, or --checkpoint FILE")
     run = _plan(args)
@@ -141,11 +163,12 @@ def _checkpoint_to_evaluate(args, protocol, execution) -> Path:
     pipeline.ensure_checkpoint(run, args.data, args.runs, _train_options(args), execution, directory)
     path = pipeline.checkpoint_of(directory, protocol)
     print(f"evaluating {path} ({run.spec.describe()})")
-    return path
+    return path, run.spec
 
 
 def cmd_eval(args) -> int:
     from vita_bench import pipeline
+    from vita_bench.evaluation.eval_info import save_eval_outputs, video_staging
     from vita_bench.leaderboard.results import episodes_path
     from vita_bench.runspec import EvalProtocol
 
@@ -153,9 +176,17 @@ def cmd_eval(args) -> int:
     protocol = EvalProtocol(episodes=args.episodes, eval_seed=args.eval_seed, checkpoint=kind)
     execution = _execution(args)
     pipeline.check_results(args.results)  # refuse before the work if the store can't take the row
-    checkpoint = _checkpoint_to_evaluate(args, protocol, execution)
-    result = pipeline.evaluate(checkpoint, protocol, execution)
-    path = pipeline.record(result, args.results)
+    videos = _video_request(args)
+    checkpoint, run = _checkpoint_to_evaluate(args, protocol, execution)
+    with contextlib.ExitStack() as stack:
+        recorder = None
+        if videos is not None:
+            from vita_bench.evaluation.video import EpisodeVideos
+
+            recorder = EpisodeVideos(run.task, videos, stack.enter_context(video_staging(args.results)))
+        result = pipeline.evaluate(checkpoint, protocol, execution, recorder)
+        path = pipeline.record(result, args.results)
+        outputs = save_eval_outputs(result, args.results, recorder.finish() if recorder else [])
     row = result.row
     metric = f", mean {row.metric_name} {row.metric_mean:.3f}" if row.metric_name else ""
     print(f"{row.task} / {row.policy} ({row.obs_mode} obs, run {row.run_id}, seed {row.seed}, "
@@ -167,7 +198,8 @@ def cmd_eval(args) -> int:
     print(f"peak inference memory (head): {row.peak_infer_mem_bytes / 2**20:.2f} MiB "
           f"[{row.memory_method}]; parameters {row.params_total / 1e6:.2f} M "
           f"({row.params_head / 1e6:.2f} M without the observation encoder)")
-    print(f"appended to {path} (episodes in {episodes_path(path)})")
+    print(f"appended to {path} (episodes in {episodes_path(path)}); eval_info.json"
+          + (" and videos" if videos else "") + f" in {outputs}")
     return 0
 
 
@@ -262,6 +294,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-every", type=nonnegative_int, default=0,
                    help="periodic evaluation if eval has to train (default 0: off)")
     p.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default {DEFAULT_RESULTS})")
+    _add_video_args(p, "evaluation")
     p.set_defaults(func=cmd_eval)
 
     p = sub.add_parser("bench", help="efficiency table: parameters, latency, peak memory (Table 1)")

@@ -196,10 +196,10 @@ def checkpoint_of(directory: Path, protocol: EvalProtocol) -> Path:
 
 
 # -- evaluation --------------------------------------------------------------------------------
-def evaluate(checkpoint: str | Path, protocol: EvalProtocol, execution: Execution) -> EvalResult:
+def evaluate(checkpoint: str | Path, protocol: EvalProtocol, execution: Execution, recorder=None) -> EvalResult:
     return evaluate_checkpoint(checkpoint, protocol, num_envs=execution.envs, vectorization=execution.vectorization,
                                batch_inference=execution.batch_inference, device=execution.device,
-                               progress=execution.progress)
+                               progress=execution.progress, recorder=recorder)
 
 
 def record(result: EvalResult, results: str | Path) -> Path:

@@ -132,8 +132,11 @@ def evaluate_checkpoint(
     device: torch.device = torch.device("cpu"),
     latency_calls: int = 100,
     progress: bool = True,
+    recorder=None,
 ) -> EvalResult:
-    """Evaluate a checkpoint file under ``protocol``: one results row and its episodes."""
+    """Evaluate a checkpoint file under ``protocol``: one results row and its episodes.
+
+    ``recorder`` (:class:`~vita_bench.evaluation.video.EpisodeVideos`) records rollout videos."""
     checkpoint = Path(checkpoint)
     ckpt = Checkpoint.load(checkpoint)
     run = ckpt.run
@@ -142,7 +145,7 @@ def evaluate_checkpoint(
     t0 = time.perf_counter()
     result = run_episodes(runner.predict_actions, run.task, run.obs_mode, protocol.episodes, protocol.eval_seed,
                           num_envs=num_envs, vectorization=vectorization, progress=progress,
-                          batch_inference=batch_inference)
+                          batch_inference=batch_inference, recorder=recorder)
     rollout_s = time.perf_counter() - t0
     eff = measure_efficiency(runner, calls=latency_calls)
     successes = int(np.sum(result.successes))

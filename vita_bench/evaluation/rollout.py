@@ -51,8 +51,9 @@ def _index(obs, rows):
     return obs[rows]
 
 
-def make_vector_env(task: str, num_envs: int, render_pixels: bool, vectorization: str) -> gym.vector.VectorEnv:
-    fns = [partial(make_env, task, render_pixels=render_pixels) for _ in range(num_envs)]
+def make_vector_env(task: str, num_envs: int, render_pixels: bool, vectorization: str,
+                    make=make_env) -> gym.vector.VectorEnv:
+    fns = [partial(make, task, render_pixels=render_pixels) for _ in range(num_envs)]
     if vectorization == "async" and num_envs > 1:
         return AsyncVectorEnv(fns, autoreset_mode=AutoresetMode.DISABLED, context=worker_start_method())
     if vectorization in ("sync", "async"):
@@ -70,18 +71,21 @@ def run_episodes(
     vectorization: str = "async",
     progress: bool = True,
     batch_inference: bool = False,
+    recorder=None,
 ) -> RolloutResult:
     """Roll out ``predict`` on seeded episodes.
 
     ``predict(obs, generators)`` maps a policy observation batch and one noise generator per row
-    to (B, n_steps, D) actions.
+    to (B, n_steps, D) actions. ``recorder`` (an :class:`~vita_bench.evaluation.video.EpisodeVideos`)
+    records videos; it only reads the environments, so outcomes are the same with or without it.
     """
     if n_episodes < 1:
         raise UsageError("--episodes must be at least 1")
     spec = get_task(task)
     num_envs = max(1, min(num_envs, n_episodes))
     seeds = [seed + k for k in range(n_episodes)]
-    envs = make_vector_env(task, num_envs, obs_mode == "image", vectorization)
+    envs = make_vector_env(task, num_envs, obs_mode == "image", vectorization,
+                           **({"make": recorder.make_env} if recorder is not None else {}))
     noop = np.asarray(np.clip(np.zeros(envs.single_action_space.shape), envs.single_action_space.low,
                               envs.single_action_space.high), dtype=envs.single_action_space.dtype)
     pending = deque(range(n_episodes))
@@ -103,6 +107,8 @@ def run_episodes(
             ep = slot_episode[i]
             reset_seeds.append(seeds[ep] if ep is not None else idle_seed)
         obs, _ = envs.reset(seed=reset_seeds, options={"reset_mask": mask})
+        if recorder is not None:
+            recorder.started(envs, slot_episode, np.flatnonzero(mask).tolist(), seeds)
         return obs
 
     bar = progress_bar(total=n_episodes, desc=f"eval {task}", unit="ep", disable=not progress)
@@ -117,6 +123,8 @@ def run_episodes(
                     queues[i].extend(chunk[row])
             actions = np.stack([queues[i].popleft() if queues[i] else noop for i in range(num_envs)])
             obs, _, terminated, truncated, info = envs.step(actions.astype(noop.dtype))
+            if recorder is not None:
+                recorder.stepped(envs, slot_episode)
             done = np.zeros(num_envs, dtype=bool)
             for i, ep in enumerate(slot_episode):
                 if ep is None:
@@ -129,6 +137,8 @@ def run_episodes(
                 if terminated[i] or truncated[i]:
                     done[i] = True
                     finished_successes += successes[ep]
+                    if recorder is not None:
+                        recorder.ended(ep, successes[ep], lengths[ep])
                     bar.update(1)
                     bar.set_postfix(success=f"{finished_successes}/{bar.n}", refresh=False)
             if done.any():
