@@ -67,3 +67,17 @@ def test_mujoco_view_renders_apart_from_the_policy_camera(task, shape):
         assert np.array_equal(obs["pixels"][camera], again["pixels"][camera])
     finally:
         env.close()
+
+
+def test_demo_videos_show_the_stored_episodes(workdir):
+    from vita_bench.datasets.store import EpisodeStore
+
+    out = workdir / "demos.zarr"
+    assert main(["demos", "--task", "PushT", "--episodes", "1", "--no-images", "--workers", "1", "--quiet",
+                 "--out", str(out), "--videos", "1", "--videos-of", "successes"]) == 0
+    store = EpisodeStore.load(out)
+    (video,) = (workdir / "demos_videos").iterdir()
+    length = int(store.episode_ends[0])
+    seed = store.attrs["seed"] + store.attrs["attempts"] - 1  # the one success is the last attempt
+    assert video.name.endswith(f"_seed{seed}_success_{length}steps.mp4")
+    assert decoded(video).shape == (length + 1, 256, 256, 3)

@@ -122,8 +122,14 @@ def cmd_demos(args) -> int:
     demos = DemoSpec(episodes=args.episodes or get_task(args.task).paper_demos, seed=args.seed,
                      images=not args.no_images)
     execution = Execution(demo_workers=args.workers, progress=not args.quiet)
+    videos = _video_request(args)
     path = make_demos(args.task, demos, args.data, execution, print, args.out)
     print(f"wrote {demos.episodes} episodes to {path}")
+    if videos is not None:
+        from vita_bench.pipeline import demo_videos
+
+        kept = demo_videos(path, videos)
+        print(f"wrote {len(kept)} expert videos to {kept[0].parent if kept else 'nowhere (none selected)'}")
     return 0
 
 
@@ -275,6 +281,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None,
                    help="store path (default DATA/TASK/demos-<N>ep-seed<S>[-state].zarr, where train and eval look)")
     p.add_argument("--quiet", action="store_true")
+    _add_video_args(p, "expert")
     p.set_defaults(func=cmd_demos)
 
     p = sub.add_parser("train", help="train a policy; checkpoints in a run directory")

@@ -115,6 +115,27 @@ def make_demos(task: str, demos: DemoSpec, data_root: str | Path, execution: Exe
     return store.save(path)
 
 
+def demo_videos(store_path: str | Path, request) -> list[Path]:
+    """Videos of a scripted store's expert attempts (a VideoRequest picks them), written atomically to
+    ``<store>_videos/``; returns the kept files."""
+    from vita_bench.datasets.demos import expert_videos
+    from vita_bench.evaluation.video import EpisodeVideos
+    from vita_bench.fileio import atomic_write_dir
+
+    store_path = Path(store_path)
+    attrs = EpisodeStore.load(store_path).attrs
+    first, attempts = int(attrs["seed"]), int(attrs["attempts"])
+    target = store_path.with_name(f"{store_path.stem}_videos")
+    names: list[str] = []
+
+    def write(tmp: Path) -> None:
+        names.extend(p.name for p in expert_videos(attrs["task"], range(first, first + attempts),
+                                                   EpisodeVideos(attrs["task"], request, tmp)))
+
+    atomic_write_dir(target, write)
+    return [target / name for name in names]
+
+
 def ensure_demos(run: PlannedRun, data_root: str | Path, execution: Execution, say: Say = print) -> EpisodeStore:
     """The run's demo store: the explicit one, an existing store that holds the set (an image store
     serves a state run), or a newly generated one."""

@@ -10,7 +10,7 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,9 +47,14 @@ class DemoReport:
         )
 
 
-def record_episode(env, expert, seed: int, camera: str | None, store_info_keys=()) -> tuple[dict, bool]:
-    """One expert episode as per-step arrays, and whether it succeeded."""
+def record_episode(env, expert, seed: int, camera: str | None, store_info_keys=(),
+                   on_frame: Callable[[], None] | None = None) -> tuple[dict, bool]:
+    """One expert episode as per-step arrays, and whether it succeeded.
+
+    ``on_frame`` is called after the reset and after every step (to record a video)."""
     obs, info = env.reset(seed=seed)
+    if on_frame is not None:
+        on_frame()
     expert.reseed(seed)
     expert.reset(obs, info)
     steps: dict[str, list] = {k: [] for k in LOWDIM_KEYS + tuple(store_info_keys)}
@@ -66,6 +71,8 @@ def record_episode(env, expert, seed: int, camera: str | None, store_info_keys=(
         if camera is not None:
             steps["img"].append(obs["pixels"][camera])
         obs, _, terminated, truncated, info = env.step(action)
+        if on_frame is not None:
+            on_frame()
         success = success or bool(info.get("is_success", False))
         if terminated or truncated:
             break
@@ -195,6 +202,27 @@ def expert_trial(task: str, episodes: int, seed: int = 0, with_images: bool = Fa
         "episodes_per_min": 60.0 * episodes / max(seconds, 1e-9),
         "failed_seeds": failed,
     }
+
+
+def expert_videos(task: str, seeds: Iterable[int], videos) -> list[Path]:
+    """Videos of the expert on ``seeds`` (attempt ``k`` is episode ``k``), recorded by ``videos``
+    (an :class:`~vita_bench.evaluation.video.EpisodeVideos`). Each episode is a function of its seed,
+    so these are the episodes the store was made of."""
+    from vita_bench.evaluation.video import make_video_env
+
+    env = make_video_env(task, render_pixels=False)
+    env.recording = True
+    expert = make_expert(task, env)
+    try:
+        for k, seed in enumerate(seeds):
+            if videos.wants(k):
+                videos.start(k, seed)
+                episode, success = record_episode(env, expert, seed, None,
+                                                  on_frame=lambda: videos.add(k, env.video_frame()))
+                videos.end(k, success, len(episode["action"]))
+    finally:
+        env.close()
+    return videos.finish()
 
 
 def default_store_path(data_root: str | Path, task: str) -> Path:

@@ -138,7 +138,7 @@ def run_episodes(
                     done[i] = True
                     finished_successes += successes[ep]
                     if recorder is not None:
-                        recorder.ended(ep, successes[ep], lengths[ep])
+                        recorder.end(ep, successes[ep], lengths[ep])
                     bar.update(1)
                     bar.set_postfix(success=f"{finished_successes}/{bar.n}", refresh=False)
             if done.any():

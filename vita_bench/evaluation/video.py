@@ -13,6 +13,7 @@ the end if they are not needed: nothing buffers a whole episode in memory.
 
 from __future__ import annotations
 
+import functools
 import os
 import tempfile
 from dataclasses import dataclass
@@ -114,16 +115,25 @@ def make_video_env(task: str, render_pixels: bool) -> VideoFrames:
     return VideoFrames(make_env(task, render_pixels=render_pixels, render_mode="rgb_array"), view_of(task))
 
 
+@functools.cache
+def _font():
+    from PIL import ImageFont
+
+    return ImageFont.load_default()
+
+
 def stamp(frame: np.ndarray, text: str) -> np.ndarray:
-    """``frame`` with ``text`` in the top-left corner, white on a dark box."""
+    """``frame`` with ``text`` in the top-left corner, white on black (drawn on that corner only: fast)."""
     from PIL import Image, ImageDraw
 
-    image = Image.fromarray(frame)
-    draw = ImageDraw.Draw(image)
-    left, top, right, bottom = draw.textbbox((4, 3), text)
-    draw.rectangle((left - 3, top - 2, right + 3, bottom + 2), fill=(0, 0, 0))
-    draw.text((4, 3), text, fill=(255, 255, 255))
-    return np.asarray(image)
+    font = _font()
+    left, top, right, bottom = font.getbbox(text)
+    h, w = min(frame.shape[0], bottom + 6), min(frame.shape[1], right + 8)
+    label = Image.new("RGB", (w, h))
+    ImageDraw.Draw(label).text((4, 3), text, fill=(255, 255, 255), font=font)
+    out = frame.copy()
+    out[:h, :w] = np.asarray(label)
+    return out
 
 
 class Mp4Writer:
@@ -162,15 +172,19 @@ def video_name(episode: int, seed: int, success: bool, length: int) -> str:
 
 
 class EpisodeVideos:
-    """Records a :func:`~vita_bench.evaluation.rollout.run_episodes` call's episodes into ``directory``.
+    """Records episodes into ``directory`` and keeps the ones ``request`` selects.
 
-    ``run_episodes`` calls :meth:`started` after each reset, :meth:`stepped` after each step and
-    :meth:`ended` as an episode ends; :meth:`finish` then keeps the requested videos and returns them.
+    One episode: :meth:`start`, :meth:`add` per frame, :meth:`end`. A
+    :func:`~vita_bench.evaluation.rollout.run_episodes` call drives it through :meth:`started`
+    (after each reset), :meth:`stepped` (after each step) and :meth:`end`. :meth:`finish` returns the
+    kept videos.
     """
+
+    make_env = staticmethod(make_video_env)
+    """The environment factory ``run_episodes`` uses while recording."""
 
     def __init__(self, task: str, request: VideoRequest, directory: str | Path):
         self.request = request.validate()
-        self.task = task
         self.fps = get_task(task).fps
         self.directory = Path(directory)
         self.directory.mkdir(parents=True, exist_ok=True)
@@ -179,32 +193,27 @@ class EpisodeVideos:
         self._outcomes: dict[int, bool] = {}
         self._names: dict[int, str] = {}
 
-    make_env = staticmethod(make_video_env)
-    """The environment factory ``run_episodes`` uses while recording."""
+    # -- one episode -----------------------------------------------------------------------------
+    def wants(self, episode: int) -> bool:
+        """Whether ``episode`` may end up kept (lower episodes do not already fill the request)."""
+        kept = self.request.kept(self._outcomes)
+        filled = len(kept) == self.request.count and max(kept) < episode
+        return self.request.may_keep(episode) and not filled
 
-    def _write_frames(self, envs, slot_episode: list[int | None], slots) -> None:
-        frames = envs.call("video_frame")
-        for i in slots:
-            writer = self._writers.get(slot_episode[i])
-            if writer is not None:
-                writer.write(stamp(frames[i], f"seed {self._seeds[slot_episode[i]]}  step {writer.frames}"))
+    def start(self, episode: int, seed: int) -> None:
+        handle, path = tempfile.mkstemp(prefix=f".episode{episode:03d}.", suffix=".mp4", dir=self.directory)
+        os.close(handle)
+        self._writers[episode] = Mp4Writer(path, self.fps)
+        self._seeds[episode] = seed
 
-    def started(self, envs, slot_episode: list[int | None], slots: list[int], seeds: list[int]) -> None:
-        """``slots`` were just reset to the episodes ``slot_episode`` names (``None``: idle)."""
-        for i in slots:
-            ep = slot_episode[i]
-            if ep is not None and self._may_keep(ep):
-                handle, path = tempfile.mkstemp(prefix=f".episode{ep:03d}.", suffix=".mp4", dir=self.directory)
-                os.close(handle)
-                self._writers[ep] = Mp4Writer(path, self.fps)
-                self._seeds[ep] = seeds[ep]
-        envs.set_attr("recording", [slot_episode[i] in self._writers for i in range(envs.num_envs)])
-        self._write_frames(envs, slot_episode, slots)
+    def recording(self, episode: int | None) -> bool:
+        return episode in self._writers
 
-    def stepped(self, envs, slot_episode: list[int | None]) -> None:
-        self._write_frames(envs, slot_episode, range(envs.num_envs))
+    def add(self, episode: int, frame: np.ndarray) -> None:
+        writer = self._writers[episode]
+        writer.write(stamp(frame, f"seed {self._seeds[episode]}  step {writer.frames}"))
 
-    def ended(self, episode: int, success: bool, length: int) -> None:
+    def end(self, episode: int, success: bool, length: int) -> None:
         writer = self._writers.pop(episode, None)
         if writer is None:
             return
@@ -216,11 +225,6 @@ class EpisodeVideos:
         self._names[episode] = name
         self._prune()
 
-    def _may_keep(self, episode: int) -> bool:
-        kept = self.request.kept(self._outcomes)
-        complete = len(kept) == self.request.count and max(kept) < episode  # lower episodes already fill it
-        return self.request.may_keep(episode) and not complete
-
     def _prune(self) -> None:
         """Delete the finished videos that cannot be kept any more (unwanted outcome, or surplus)."""
         kept = set(self.request.kept(self._outcomes))
@@ -228,10 +232,28 @@ class EpisodeVideos:
             (self.directory / self._names.pop(ep)).unlink(missing_ok=True)
 
     def finish(self) -> list[Path]:
-        """The kept videos, in episode order; unfinished and unselected recordings are removed."""
+        """The kept videos, in episode order; unfinished recordings are removed."""
         for writer in self._writers.values():  # an interrupted rollout
             writer.close()
             writer.path.unlink(missing_ok=True)
         self._writers.clear()
         self._prune()
         return [self.directory / self._names[ep] for ep in sorted(self._names)]
+
+    # -- a vector env's slots (run_episodes) -----------------------------------------------------
+    def started(self, envs, slot_episode: list[int | None], slots: list[int], seeds: list[int]) -> None:
+        """``slots`` were just reset to the episodes ``slot_episode`` names (``None``: idle)."""
+        for i in slots:
+            if slot_episode[i] is not None and self.wants(slot_episode[i]):
+                self.start(slot_episode[i], seeds[slot_episode[i]])
+        envs.set_attr("recording", [self.recording(ep) for ep in slot_episode])
+        self._add_frames(envs, slot_episode, slots)
+
+    def stepped(self, envs, slot_episode: list[int | None]) -> None:
+        self._add_frames(envs, slot_episode, range(envs.num_envs))
+
+    def _add_frames(self, envs, slot_episode: list[int | None], slots) -> None:
+        frames = envs.call("video_frame")
+        for i in slots:
+            if self.recording(slot_episode[i]):
+                self.add(slot_episode[i], frames[i])
