@@ -51,7 +51,8 @@ def _plan(args):
 def _train_options(args):
     from vita_bench.training.trainer import TrainOptions
 
-    return TrainOptions(eval_every=args.eval_every, eval_episodes=args.eval_episodes, eval_seed=args.eval_seed)
+    return TrainOptions(eval_every=args.eval_every, eval_episodes=args.eval_episodes, eval_seed=args.eval_seed,
+                        tensorboard=args.log == "tensorboard")
 
 
 TASK_COLUMNS = ["task", "family", "id", "action", "state", "env state", "fps", "steps", "camera", "image",
@@ -260,6 +261,8 @@ def _add_execution_args(p) -> None:
                    help="batch the episodes that need a chunk at the same step (faster on a GPU; results then "
                         "depend on --envs in the last bits)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--log", choices=["csv", "tensorboard"], default="csv",
+                   help="training logs: train_log.csv (default), or that plus TensorBoard events in RUN_DIR/tensorboard")
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -2,7 +2,7 @@
 
 A run lives in one directory: ``last.pt`` (written every ``checkpoint_every`` steps and at the
 end; a run restarted with the same directory resumes from it), ``best.pt`` (the EMA weights with
-the best periodic evaluation) and ``train_log.csv``.
+the best periodic evaluation), ``train_log.csv`` and ``config.json`` (see :mod:`vita_bench.training.log`).
 
 A resumed run is the run it would have been: batches are a function of (seed, step), the torch
 RNG state is saved in every checkpoint, and periodic evaluations run under a forked RNG (their
@@ -11,7 +11,6 @@ own per-episode noise streams), so they never touch the training stream.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import random
 import time
@@ -25,15 +24,14 @@ import torch
 from vita_bench.datasets.sampler import WindowSampler
 from vita_bench.datasets.store import EpisodeStore
 from vita_bench.errors import PluginError, UsageError
-from vita_bench.fileio import atomic_write, check_writable, locked, remove_stale_temps
+from vita_bench.fileio import check_writable, locked, remove_stale_temps
 from vita_bench.policies.runner import PolicyRunner, build_runner
 from vita_bench.progress import progress_bar
 from vita_bench.runspec import RunSpec
 from vita_bench.training.checkpoint import Checkpoint
 from vita_bench.training.ema import EMA
+from vita_bench.training.log import TrainLog, write_config
 from vita_bench.training.schedule import make_optimizer, warmup_cosine
-
-LOG_COLUMNS = ["step", "loss", "lr", "steps_per_s", "eval_success", "terms"]
 
 PeriodicEval = Callable[[PolicyRunner], tuple[float, int]]
 """A policy runner -> (success rate, episodes): the periodic evaluation the caller chose."""
@@ -49,6 +47,8 @@ class TrainOptions:
     eval_seed: int = 100_000
     checkpoint_every: int = 500
     log_every: int = 50
+    tensorboard: bool = False
+    """Also log the ``train_log.csv`` scalars as TensorBoard events in ``RUN_DIR/tensorboard``."""
 
     def __post_init__(self) -> None:
         for name in ("eval_episodes", "checkpoint_every", "log_every"):
@@ -104,21 +104,6 @@ def check_resumable(ckpt: Checkpoint, spec: RunSpec, config: dict, store_fingerp
                          f"this store {store_fingerprint}); resuming would mix data and normalization")
 
 
-def _cut_log(log_path: Path, step: int) -> None:
-    """Keep the log rows up to ``step``: a killed run's rows past its checkpoint are redone."""
-    if not log_path.exists():
-        return
-    with log_path.open(newline="") as f:
-        rows = [r for r in csv.reader(f)][1:]
-    kept = [r for r in rows if r and r[0].isdigit() and int(r[0]) <= step]
-
-    def write(tmp: Path) -> None:
-        with tmp.open("w", newline="") as f:
-            csv.writer(f).writerows([LOG_COLUMNS, *kept])
-
-    atomic_write(log_path, write)
-
-
 def train(
     spec: RunSpec,
     config,
@@ -136,7 +121,7 @@ def train(
     refused with one line instead of interleaving checkpoints.
     """
     run_dir = Path(run_dir)
-    paths = run_dir / "last.pt", run_dir / "best.pt", run_dir / "train_log.csv"
+    paths = run_dir / "last.pt", run_dir / "best.pt", run_dir / "train_log.csv", run_dir / "config.json"
     for path in paths:
         check_writable(path)  # before any step, not at the first checkpoint
     with locked(paths[0], blocking=False):
@@ -177,7 +162,7 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
             return TrainResult(run_dir, last_path, best_path if best_path.exists() else None, ckpt.best_success,
                                start, 0, 0.0)
         say(f"resuming {run_dir} from step {start} of {spec.steps}")
-    _cut_log(log_path, start)
+    write_config(run_dir, spec, config_dict, dataclasses.asdict(options), fingerprint)
 
     def checkpoint(step: int, weights: PolicyRunner, path: Path) -> None:
         Checkpoint(
@@ -190,15 +175,10 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
     sampler = WindowSampler(store, spec.obs_mode, policy.spec.horizon, policy.spec.n_action_steps)
     batches = sampler.iterate(spec.batch_size, spec.seed, start)
     eval_runner = ema.model if ema is not None else runner
-    new_log = not log_path.exists()
-    log_file = log_path.open("a", newline="")
-    log = csv.writer(log_file)
-    if new_log:
-        log.writerow(LOG_COLUMNS)
-
+    train_log = TrainLog(log_path, start, run_dir / "tensorboard" if options.tensorboard else None)
     runner.train()
     t0 = time.perf_counter()
-    window_t, window_loss = time.perf_counter(), []
+    window_t, window_loss, window_terms = time.perf_counter(), [], {}
     bar = progress_bar(range(start, spec.steps), initial=start, total=spec.steps,
                        desc=f"train {spec.policy} {spec.task}", unit="step", disable=not progress)
     try:
@@ -216,6 +196,8 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
             if ema is not None:
                 ema.update(runner)
             window_loss.append(float(loss.detach()))
+            for k, v in terms.items():
+                window_terms.setdefault(k, []).append(float(v))
             done = step + 1
             eval_success = None
             if periodic and done % options.eval_every == 0:
@@ -229,17 +211,15 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
             if done % options.log_every == 0 or eval_success is not None or done == spec.steps:
                 rate = len(window_loss) / max(time.perf_counter() - window_t, 1e-9)
                 mean_loss = float(np.mean(window_loss)) if window_loss else float("nan")
-                log.writerow([done, f"{mean_loss:.6f}", f"{scheduler.get_last_lr()[0]:.3e}", f"{rate:.2f}",
-                              "" if eval_success is None else f"{eval_success:.4f}",
-                              " ".join(f"{k}={v:.4g}" for k, v in terms.items())])
-                log_file.flush()
+                train_log.write(done, mean_loss, scheduler.get_last_lr()[0], rate, eval_success,
+                                {k: float(np.mean(v)) for k, v in window_terms.items()})
                 bar.set_postfix(loss=f"{mean_loss:.4f}", refresh=False,
                                 **({"eval": f"{eval_success:.0%}"} if eval_success is not None else {}))
-                window_t, window_loss = time.perf_counter(), []
+                window_t, window_loss, window_terms = time.perf_counter(), [], {}
             if done % options.checkpoint_every == 0 or done == spec.steps:
                 checkpoint(done, runner, last_path)
     finally:
         bar.close()
-        log_file.close()
+        train_log.close()
     return TrainResult(run_dir, last_path, best_path if best_path.exists() else None, best["best_success"],
                        spec.steps, spec.steps - start, time.perf_counter() - t0)

@@ -1,0 +1,115 @@
+"""What a training run writes besides checkpoints: ``train_log.csv``, ``config.json``, TensorBoard events.
+
+``train_log.csv`` has the columns ``step, loss, lr, steps_per_s, eval_success`` and one
+``loss_<term>`` column per named loss term of the policy (each the mean over the logging window,
+as ``loss`` is). The term columns are fixed by the first row; a term that appears later widens
+the file (rewritten atomically). A resumed run first cuts the rows past its checkpoint.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Any
+
+from vita_bench.errors import UsageError
+from vita_bench.fileio import atomic_write
+from vita_bench.provenance import git_commit, package_versions
+from vita_bench.runspec import RunSpec
+
+BASE_COLUMNS = ["step", "loss", "lr", "steps_per_s", "eval_success"]
+TERM_PREFIX = "loss_"
+LOG_KINDS = ("csv", "tensorboard")
+
+
+def _read(path: Path) -> tuple[list[str] | None, list[dict[str, str]]]:
+    if not path.exists() or path.stat().st_size == 0:
+        return None, []
+    with path.open(newline="") as f:
+        reader = csv.DictReader(f)
+        return list(reader.fieldnames or []), list(reader)
+
+
+def _rewrite(path: Path, columns: list[str], rows: list[dict[str, str]]) -> None:
+    def write(tmp: Path) -> None:
+        with tmp.open("w", newline="") as f:
+            writer = csv.DictWriter(f, columns, restval="", extrasaction="ignore")
+            writer.writeheader()
+            writer.writerows(rows)
+
+    atomic_write(path, write)
+
+
+class TrainLog:
+    """The run's ``train_log.csv`` (and, with ``tensorboard_dir``, TensorBoard scalars), from ``start``."""
+
+    def __init__(self, path: str | Path, start: int, tensorboard_dir: str | Path | None = None):
+        self.path = Path(path)
+        columns, rows = _read(self.path)
+        kept = [r for r in rows if (r.get("step") or "").isdigit() and int(r["step"]) <= start]
+        if columns is not None and len(kept) < len(rows):  # a killed run's rows past its checkpoint are redone
+            _rewrite(self.path, columns, kept)
+        self.columns = columns
+        self._file = None
+        self._tensorboard = None
+        if tensorboard_dir is not None:
+            try:
+                from torch.utils.tensorboard import SummaryWriter
+            except ImportError as exc:
+                raise UsageError("--log tensorboard needs the tensorboard package (pip install tensorboard)") from exc
+            self._tensorboard = SummaryWriter(str(tensorboard_dir), purge_step=start + 1 if start else None)
+
+    def write(self, step: int, loss: float, lr: float, steps_per_s: float, eval_success: float | None,
+              terms: dict[str, float]) -> None:
+        row = {"step": str(step), "loss": f"{loss:.6f}", "lr": f"{lr:.3e}", "steps_per_s": f"{steps_per_s:.2f}",
+               "eval_success": "" if eval_success is None else f"{eval_success:.4f}",
+               **{TERM_PREFIX + k: f"{v:.6g}" for k, v in terms.items()}}
+        if self.columns is None or not set(row) <= set(self.columns):
+            self._widen([*(self.columns or BASE_COLUMNS), *(k for k in row if k not in (self.columns or BASE_COLUMNS))])
+        if self._file is None:
+            self._file = self.path.open("a", newline="")
+        csv.DictWriter(self._file, self.columns, restval="").writerow(row)
+        self._file.flush()
+        if self._tensorboard is not None:
+            self._tensorboard.add_scalar("loss", loss, step)
+            self._tensorboard.add_scalar("lr", lr, step)
+            for k, v in terms.items():
+                self._tensorboard.add_scalar(f"loss/{k}", v, step)
+            if eval_success is not None:
+                self._tensorboard.add_scalar("eval/success", eval_success, step)
+            self._tensorboard.flush()
+
+    def _widen(self, columns: list[str]) -> None:
+        self._close_csv()
+        _rewrite(self.path, columns, _read(self.path)[1])
+        self.columns = columns
+
+    def _close_csv(self) -> None:
+        if self._file is not None:
+            self._file.close()
+            self._file = None
+
+    def close(self) -> None:
+        self._close_csv()
+        if self._tensorboard is not None:
+            self._tensorboard.close()
+            self._tensorboard = None
+
+
+def write_config(run_dir: str | Path, spec: RunSpec, config: dict[str, Any], options: dict[str, Any],
+                 demo_fingerprint: str) -> Path:
+    """``run_dir/config.json``: the run identity, resolved policy config, training options, demo set,
+    package versions and git commit, written atomically."""
+    document = {
+        "run_id": spec.run_id,
+        "name": spec.name,
+        "run": spec.to_dict(),
+        "config": config,
+        "train_options": options,
+        "demo_fingerprint": demo_fingerprint,
+        "versions": package_versions(),
+        "git": git_commit(),
+    }
+    path = Path(run_dir) / "config.json"
+    return atomic_write(path, lambda tmp: tmp.write_text(json.dumps(document, indent=2, default=str) + "\n"))
