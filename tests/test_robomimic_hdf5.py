@@ -1,0 +1,74 @@
+"""Robomimic HDF5 import/export: a file built here imports and trains; store -> HDF5 -> store is exact."""
+
+from __future__ import annotations
+
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from cli_helpers import TINY, one_error_line
+from vita_bench.cli import main
+from vita_bench.datasets.robomimic_hdf5 import AGENT_POS_PARTS, export_robomimic, import_robomimic
+from vita_bench.datasets.store import EpisodeStore
+
+LENGTHS = (6, 9)
+
+
+def robomimic_file(path, rng, with_site=False):
+    """A robomimic-layout Can file as robomimic publishes them (no eef_quat_site, OpenGL images)."""
+    with h5py.File(path, "w") as f:
+        data = f.create_group("data")
+        data.attrs["env_args"] = json.dumps({"env_name": "PickPlaceCan", "type": 1, "env_kwargs": {}})
+        for k, n in enumerate(LENGTHS):
+            demo = data.create_group(f"demo_{k}")
+            demo["actions"] = rng.uniform(-1, 1, (n, 7))
+            demo["rewards"] = (np.arange(n) == n - 1).astype(float)
+            demo["dones"] = (np.arange(n) == n - 1).astype(np.int64)
+            for name, width in AGENT_POS_PARTS:
+                if name != "robot0_eef_quat_site" or with_site:
+                    demo[f"obs/{name}"] = rng.normal(size=(n, width))
+            demo["obs/object"] = rng.normal(size=(n, 14))
+            demo["obs/agentview_image"] = rng.integers(0, 256, (n, 84, 84, 3), dtype=np.uint8)
+    return path
+
+
+def test_import_maps_keys_and_trains(workdir, capsys):
+    rng = np.random.default_rng(0)
+    source = robomimic_file(workdir / "can.hdf5", rng)
+    assert main(["import", "robomimic", str(source), "--task", "Can"]) == 0
+    assert "used obs/robot0_eef_quat in its place" in capsys.readouterr().out
+    store = EpisodeStore.load(workdir / "data" / "Can" / "robomimic-can.zarr")
+    assert store.episode_ends.tolist() == np.cumsum(LENGTHS).tolist() and store.data["agent_pos"].shape[1] == 43
+    with h5py.File(source) as f:
+        demo = f["data/demo_1"]
+        start = LENGTHS[0]
+        assert np.array_equal(store.data["img"][start:], demo["obs/agentview_image"][:][:, ::-1])  # flipped upright
+        assert np.array_equal(store.data["agent_pos"][start:, 35:39], demo["obs/robot0_eef_quat"][:].astype(np.float32))
+        assert np.array_equal(store.data["reward"][start:], demo["rewards"][:].astype(np.float32))
+
+    assert main(["train", "--policy", "vita", "--task", "Can", "--obs", "state", "--demos-path",
+                 str(workdir / "data" / "Can" / "robomimic-can.zarr"), *TINY, "--steps", "2", "--eval-every", "0"]) == 0
+    assert "trained 2 steps" in capsys.readouterr().out
+
+
+def test_store_to_hdf5_to_store_is_exact(tmp_path):
+    rng = np.random.default_rng(1)
+    original = import_robomimic(robomimic_file(tmp_path / "a.hdf5", rng, with_site=True), "Can")
+    original.save(tmp_path / "a.zarr")
+    original = EpisodeStore.load(tmp_path / "a.zarr")
+    export_robomimic(original, tmp_path / "b.hdf5")
+    again = import_robomimic(tmp_path / "b.hdf5", "Can")
+    assert np.array_equal(again.episode_ends, original.episode_ends)
+    assert set(again.data) == set(original.data) == {"action", "agent_pos", "environment_state", "img", "reward", "done"}
+    for key, value in original.data.items():
+        assert again.data[key].dtype == value.dtype and np.array_equal(again.data[key], value), key
+
+
+def test_wrong_robosuite_env_is_one_line(workdir, capsys):
+    source = robomimic_file(workdir / "can.hdf5", np.random.default_rng(2))
+    assert main(["import", "robomimic", str(source), "--task", "Square"]) == 2
+    assert "holds 'PickPlaceCan' demos; task Square is robosuite's 'NutAssemblySquare'" in one_error_line(capsys)
+    with pytest.raises(Exception, match="does not exist"):
+        import_robomimic(workdir / "none.hdf5", "Can")
