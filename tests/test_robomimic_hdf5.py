@@ -72,3 +72,37 @@ def test_wrong_robosuite_env_is_one_line(workdir, capsys):
     assert "holds 'PickPlaceCan' demos; task Square is robosuite's 'NutAssemblySquare'" in one_error_line(capsys)
     with pytest.raises(Exception, match="does not exist"):
         import_robomimic(workdir / "none.hdf5", "Can")
+
+
+def test_store_to_lerobot_v3_to_store(tmp_path, pusht_store_path):
+    """Every low-dimensional array exactly; images through the video within a few levels."""
+    import pyarrow.parquet as pq
+
+    from vita_bench.datasets.lerobot_v3 import export_lerobot, import_lerobot
+
+    original = EpisodeStore.load(pusht_store_path)
+    original.data["reward"] = np.random.default_rng(0).random(original.n_steps).astype(np.float32)
+    export_lerobot(original, tmp_path / "lerobot")
+    info = json.loads((tmp_path / "lerobot" / "meta" / "info.json").read_text())
+    assert info["codebase_version"] == "v3.0" and info["total_frames"] == original.n_steps
+    assert {"observation.state", "observation.environment_state", "action", "observation.images.top",
+            "next.reward", "vita_bench.state"} <= set(info["features"])
+    episodes = pq.read_table(tmp_path / "lerobot" / "meta" / "episodes" / "chunk-000" / "file-000.parquet")
+    assert episodes.column("dataset_to_index").to_pylist() == original.episode_ends.tolist()
+
+    again = import_lerobot(tmp_path / "lerobot", "PushT")
+    assert np.array_equal(again.episode_ends, original.episode_ends) and set(again.data) == set(original.data)
+    for key, value in original.data.items():
+        if key != "img":
+            assert again.data[key].dtype == value.dtype and np.array_equal(again.data[key], value), key
+    error = np.abs(again.data["img"].astype(int) - original.data["img"].astype(int))
+    assert again.data["img"].shape == original.data["img"].shape and error.max() <= 4 and error.mean() < 1
+
+
+def test_lerobot_cli_round_trip(workdir, pusht_store_path, capsys):
+    assert main(["export", "lerobot", str(pusht_store_path), "--out", "lr"]) == 0
+    assert main(["import", "lerobot", "lr", "--task", "PushT", "--no-images", "--out", "back.zarr"]) == 0
+    back = EpisodeStore.load(workdir / "back.zarr")
+    assert "img" not in back.data and np.array_equal(back.data["action"], EpisodeStore.load(pusht_store_path).data["action"])
+    assert main(["import", "lerobot", "lr", "--task", "Can"]) == 2
+    assert "task Can needs" in one_error_line(capsys)
