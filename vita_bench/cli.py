@@ -257,9 +257,7 @@ def cmd_import(args) -> int:
     else:
         from vita_bench.datasets.lerobot_v3 import import_lerobot
 
-        store = import_lerobot(source, args.task)
-        if args.no_images:
-            store.data.pop("img", None)
+        store = import_lerobot(source, args.task, images=not args.no_images)
     for key, used in store.attrs["import"].get("substituted", {}).items():
         print(f"note: {source} has no obs/{key}; used obs/{used} in its place (recorded in the store's attrs)")
     store.save(out)

@@ -122,8 +122,10 @@ def demo_videos(store_path: str | Path, request) -> list[Path]:
     from vita_bench.evaluation.video import EpisodeVideos
     from vita_bench.fileio import atomic_write_dir
 
+    import zarr
+
     store_path = Path(store_path)
-    attrs = EpisodeStore.load(store_path).attrs
+    attrs = dict(zarr.open_group(str(store_path), mode="r").attrs)  # the attributes only, not the arrays
     first, attempts = int(attrs["seed"]), int(attrs["attempts"])
     target = store_path.with_name(f"{store_path.stem}_videos")
     names: list[str] = []

@@ -156,7 +156,7 @@ def export_lerobot(store: EpisodeStore, root: str | Path, fps: float | None = No
     return atomic_write_dir(root, write)
 
 
-def import_lerobot(root: str | Path, task: str) -> EpisodeStore:
+def import_lerobot(root: str | Path, task: str, images: bool = True) -> EpisodeStore:
     """A LeRobotDataset v3.0 directory as an episode store for ``task`` (checked to fit the task).
 
     Features without a store key (see the module docstring) are left out; so are cameras other
@@ -191,7 +191,7 @@ def import_lerobot(root: str | Path, task: str) -> EpisodeStore:
     episode_index = table.column("episode_index").to_numpy()
     ends = (np.flatnonzero(np.diff(episode_index)) + 1).tolist() + [len(episode_index)]
     video_key = IMAGE_PREFIX + spec.camera
-    if video_key in features and features[video_key].get("dtype") == "video":
+    if images and video_key in features and features[video_key].get("dtype") == "video":
         videos = sorted((root / "videos" / video_key).glob("chunk-*/file-*.mp4"))
         data["img"] = np.concatenate([_read_video(v) for v in videos])
         if len(data["img"]) != len(table):

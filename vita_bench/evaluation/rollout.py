@@ -85,7 +85,7 @@ def run_episodes(
     num_envs = max(1, min(num_envs, n_episodes))
     seeds = [seed + k for k in range(n_episodes)]
     envs = make_vector_env(task, num_envs, obs_mode == "image", vectorization,
-                           **({"make": recorder.make_env} if recorder is not None else {}))
+                           make=recorder.make_env if recorder is not None else make_env)
     noop = np.asarray(np.clip(np.zeros(envs.single_action_space.shape), envs.single_action_space.low,
                               envs.single_action_space.high), dtype=envs.single_action_space.dtype)
     pending = deque(range(n_episodes))
