@@ -2,17 +2,26 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 
 import pandas as pd
 
-from cli_helpers import vita_state
+from cli_helpers import one_error_line, vita_state
 from vita_bench.cli import main
 from vita_bench.training.log import TrainLog
 
 
-def test_train_log_columns_config_json_and_tensorboard(workdir, pusht_store_path):
-    assert main(["train", *vita_state(pusht_store_path, 2), "--eval-every", "0", "--log", "tensorboard"]) == 0
+HAVE_TENSORBOARD = importlib.util.find_spec("tensorboard") is not None  # an optional dependency
+
+
+def test_train_log_columns_config_json_and_tensorboard(workdir, pusht_store_path, capsys):
+    args = ["train", *vita_state(pusht_store_path, 2), "--eval-every", "0", "--log", "tensorboard"]
+    if not HAVE_TENSORBOARD:
+        assert main(args) == 2
+        assert "needs the tensorboard package" in one_error_line(capsys)
+        args = args[:-2]
+    assert main(args) == 0
     (run_dir,) = (workdir / "runs" / "PushT").iterdir()
     log = pd.read_csv(run_dir / "train_log.csv")
     terms = [c for c in log.columns if c.startswith("loss_")]
@@ -21,8 +30,10 @@ def test_train_log_columns_config_json_and_tensorboard(workdir, pusht_store_path
 
     config = json.loads((run_dir / "config.json").read_text())
     assert run_dir.name.endswith(config["run_id"]) and config["run"]["steps"] == 2 and config["run"]["task"] == "PushT"
-    assert config["config"]["latent_dim"] == 32 and config["versions"]["torch"] and config["train_options"]["tensorboard"]
+    assert config["config"]["latent_dim"] == 32 and config["versions"]["torch"]
     assert config["git"] is None or len(config["git"]["commit"]) == 40
+    if not HAVE_TENSORBOARD:
+        return
 
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
