@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 from pathlib import Path
@@ -50,7 +51,8 @@ def _plan(args):
 def _train_options(args):
     from vita_bench.training.trainer import TrainOptions
 
-    return TrainOptions(eval_every=args.eval_every, eval_episodes=args.eval_episodes, eval_seed=args.eval_seed)
+    return TrainOptions(eval_every=args.eval_every, eval_episodes=args.eval_episodes, eval_seed=args.eval_seed,
+                        tensorboard=args.log == "tensorboard")
 
 
 TASK_COLUMNS = ["task", "family", "id", "action", "state", "env state", "fps", "steps", "camera", "image",
@@ -93,6 +95,26 @@ def cmd_policies(args) -> int:
     return 0
 
 
+def _video_request(args):
+    """``--videos N --videos-of WHICH`` as a checked VideoRequest, or None without ``--videos``."""
+    if not args.videos:
+        return None
+    from vita_bench.evaluation.video import VideoRequest
+
+    return VideoRequest(args.videos, args.videos_of).validate()
+
+
+def _add_video_args(p, what: str) -> None:
+    from vita_bench.evaluation.video import VIDEO_SELECTIONS
+
+    p.add_argument("--videos", type=positive_int, default=None, metavar="N",
+                   help=f"write mp4 videos of N {what} episodes (the task's cameras at viewing size; "
+                        "seed, outcome and length in the file name, seed and step drawn on each frame)")
+    p.add_argument("--videos-of", choices=VIDEO_SELECTIONS, default="first",
+                   help="which episodes --videos shows: the first, or the first failures or successes "
+                        "by episode index (default first)")
+
+
 def cmd_demos(args) -> int:
     from vita_bench.envs import get_task
     from vita_bench.pipeline import Execution, make_demos
@@ -101,8 +123,14 @@ def cmd_demos(args) -> int:
     demos = DemoSpec(episodes=args.episodes or get_task(args.task).paper_demos, seed=args.seed,
                      images=not args.no_images)
     execution = Execution(demo_workers=args.workers, progress=not args.quiet)
+    videos = _video_request(args)
     path = make_demos(args.task, demos, args.data, execution, print, args.out)
     print(f"wrote {demos.episodes} episodes to {path}")
+    if videos is not None:
+        from vita_bench.pipeline import demo_videos
+
+        kept = demo_videos(path, videos)
+        print(f"wrote {len(kept)} expert videos to {kept[0].parent if kept else 'nowhere (none selected)'}")
     return 0
 
 
@@ -117,8 +145,9 @@ def cmd_train(args) -> int:
     return 0
 
 
-def _checkpoint_to_evaluate(args, protocol, execution) -> Path:
-    """``--checkpoint`` (checked against any --policy/--task/--obs given), or the run the flags name."""
+def _checkpoint_to_evaluate(args, protocol, execution):
+    """``--checkpoint`` (checked against any --policy/--task/--obs given), or the run the flags name:
+    the checkpoint path and its RunSpec."""
     from vita_bench import pipeline
     from vita_bench.policies.registry import load_policy_class
     from vita_bench.training.checkpoint import Checkpoint
@@ -143,7 +172,7 @@ def _checkpoint_to_evaluate(args, protocol, execution) -> Path:
                 raise UsageError(f"{path} holds a {run.obs_mode}-observation {run.policy!r} policy for task "
                                  f"{run.task!r}; {flag} {given} contradicts it")
         print(f"evaluating {path} ({run.describe()})")
-        return path
+        return path, run
     if args.policy is None or args.task is None:
         raise UsageError("eval needs --policy and --task, or --checkpoint FILE")
     run = _plan(args)
@@ -151,11 +180,12 @@ def _checkpoint_to_evaluate(args, protocol, execution) -> Path:
     pipeline.ensure_checkpoint(run, args.data, args.runs, _train_options(args), execution, directory)
     path = pipeline.checkpoint_of(directory, protocol)
     print(f"evaluating {path} ({run.spec.describe()})")
-    return path
+    return path, run.spec
 
 
 def cmd_eval(args) -> int:
     from vita_bench import pipeline
+    from vita_bench.evaluation.eval_info import save_eval_outputs, video_staging
     from vita_bench.leaderboard.results import episodes_path
     from vita_bench.runspec import EvalProtocol
 
@@ -163,9 +193,17 @@ def cmd_eval(args) -> int:
     protocol = EvalProtocol(episodes=args.episodes, eval_seed=args.eval_seed, checkpoint=kind)
     execution = _execution(args)
     pipeline.check_results(args.results)  # refuse before the work if the store can't take the row
-    checkpoint = _checkpoint_to_evaluate(args, protocol, execution)
-    result = pipeline.evaluate(checkpoint, protocol, execution)
-    path = pipeline.record(result, args.results)
+    videos = _video_request(args)
+    checkpoint, run = _checkpoint_to_evaluate(args, protocol, execution)
+    with contextlib.ExitStack() as stack:
+        recorder = None
+        if videos is not None:
+            from vita_bench.evaluation.video import EpisodeVideos
+
+            recorder = EpisodeVideos(run.task, videos, stack.enter_context(video_staging(args.results)))
+        result = pipeline.evaluate(checkpoint, protocol, execution, recorder)
+        path = pipeline.record(result, args.results)
+        outputs = save_eval_outputs(result, args.results, recorder.finish() if recorder else [])
     row = result.row
     _print_row(row)
     print(f"latency per chunk (batch 1, {row.device}): {row.latency_ms_median:.2f} ms median, "
@@ -174,7 +212,8 @@ def cmd_eval(args) -> int:
     print(f"peak inference memory (head): {row.peak_infer_mem_bytes / 2**20:.2f} MiB "
           f"[{row.memory_method}]; parameters {row.params_total / 1e6:.2f} M "
           f"({row.params_head / 1e6:.2f} M without the observation encoder)")
-    print(f"appended to {path} (episodes in {episodes_path(path)})")
+    print(f"appended to {path} (episodes in {episodes_path(path)}); eval_info.json"
+          + (" and videos" if videos else "") + f" in {outputs}")
     return 0
 
 
@@ -222,6 +261,65 @@ def cmd_leaderboard(args) -> int:
     return 0
 
 
+def cmd_plot_curves(args) -> int:
+    from vita_bench.plots import plot_curves
+
+    paths = plot_curves(args.runs, args.out)
+    print(f"wrote {' and '.join(map(str, paths))}")
+    return 0
+
+
+def cmd_plot_leaderboard(args) -> int:
+    from vita_bench.leaderboard.aggregate import leaderboard
+    from vita_bench.leaderboard.results import read_results
+    from vita_bench.plots import plot_leaderboard
+
+    paths = plot_leaderboard(leaderboard(read_results(args.results)), args.out)
+    print(f"wrote {' and '.join(map(str, paths))}")
+    return 0
+
+
+IMPORT_FORMATS = ("robomimic", "lerobot")
+FORMAT_HELP = "robomimic: an HDF5 file (data/demo_k/...); lerobot: a LeRobotDataset v3.0 directory"
+
+
+def cmd_import(args) -> int:
+    from vita_bench.fileio import check_writable
+
+    source = Path(args.file)
+    out = check_writable(args.out or Path(args.data) / args.task / f"{args.format}-{source.stem}.zarr")
+    if args.format == "robomimic":
+        from vita_bench.datasets.robomimic_hdf5 import import_robomimic
+
+        store = import_robomimic(source, args.task, flip_images=not args.upright_images, images=not args.no_images)
+    else:
+        from vita_bench.datasets.lerobot_v3 import import_lerobot
+
+        store = import_lerobot(source, args.task, images=not args.no_images)
+    for key, used in store.attrs["import"].get("substituted", {}).items():
+        print(f"note: {source} has no obs/{key}; used obs/{used} in its place (recorded in the store's attrs)")
+    store.save(out)
+    print(f"imported {store.n_episodes} episodes ({store.n_steps} steps; keys {', '.join(sorted(store.data))}) "
+          f"to {out}; train on it with --demos-path {out}")
+    return 0
+
+
+def cmd_export(args) -> int:
+    from vita_bench.datasets.store import EpisodeStore
+
+    store = EpisodeStore.load(args.store)
+    if args.format == "robomimic":
+        from vita_bench.datasets.robomimic_hdf5 import export_robomimic
+
+        path = export_robomimic(store, args.out, flip_images=not args.upright_images)
+    else:
+        from vita_bench.datasets.lerobot_v3 import export_lerobot
+
+        path = export_lerobot(store, args.out)
+    print(f"exported {store.n_episodes} episodes of {args.store} to {path}")
+    return 0
+
+
 # -- parser ----------------------------------------------------------------------------------
 def _add_run_args(p, required: bool = True) -> None:
     """The flags that name a run (its RunSpec), and how its demos are found or made."""
@@ -260,6 +358,8 @@ def _add_execution_args(p) -> None:
                    help="batch the episodes that need a chunk at the same step (faster on a GPU; results then "
                         "depend on --envs in the last bits)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--log", choices=["csv", "tensorboard"], default="csv",
+                   help="training logs: train_log.csv (default), or that plus TensorBoard events in RUN_DIR/tensorboard")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -281,6 +381,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=None,
                    help="store path (default DATA/TASK/demos-<N>ep-seed<S>[-state].zarr, where train and eval look)")
     p.add_argument("--quiet", action="store_true")
+    _add_video_args(p, "expert")
     p.set_defaults(func=cmd_demos)
 
     p = sub.add_parser("train", help="train a policy; checkpoints in a run directory")
@@ -303,6 +404,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-every", type=nonnegative_int, default=0,
                    help="periodic evaluation if eval has to train (default 0: off)")
     p.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default {DEFAULT_RESULTS})")
+    _add_video_args(p, "evaluation")
     p.set_defaults(func=cmd_eval)
 
     p = sub.add_parser("rl", help="train a Stable-Baselines3 agent on a task's reward, then evaluate it")
@@ -342,6 +444,37 @@ def build_parser() -> argparse.ArgumentParser:
                    help="csv (every column, default), md or tex (the compact table papers and READMEs show)")
     p.add_argument("--out", default=None, help="output file (default results/leaderboard.<format>)")
     p.set_defaults(func=cmd_leaderboard)
+
+    p = sub.add_parser("import", help="a dataset in another format -> episode store (for --demos-path)")
+    p.add_argument("format", choices=IMPORT_FORMATS, help=FORMAT_HELP)
+    p.add_argument("file", metavar="SOURCE", help="the file (robomimic) or directory (lerobot)")
+    p.add_argument("--task", required=True, help="the task the demos are of (robomimic: Can or Square)")
+    p.add_argument("--out", default=None, help="store path (default DATA/TASK/<format>-<file name>.zarr)")
+    p.add_argument("--data", default=DEFAULT_DATA, help="root of the demo stores (default ./data)")
+    p.add_argument("--no-images", action="store_true", help="leave the camera images out")
+    p.add_argument("--upright-images", action="store_true",
+                   help="robomimic: the file's images are upright (default: robosuite's OpenGL convention, "
+                        "flipped on import)")
+    p.set_defaults(func=cmd_import)
+
+    p = sub.add_parser("export", help="episode store -> a dataset in another format")
+    p.add_argument("format", choices=IMPORT_FORMATS, help=FORMAT_HELP)
+    p.add_argument("store", metavar="STORE", help="an episode store (.zarr)")
+    p.add_argument("--out", required=True, help="output file (robomimic) or directory (lerobot)")
+    p.add_argument("--upright-images", action="store_true",
+                   help="write upright images (default: robosuite's OpenGL convention, as robomimic's files)")
+    p.set_defaults(func=cmd_export)
+
+    p = sub.add_parser("plot", help="figures (PNG and SVG): training curves, leaderboard success")
+    plots = p.add_subparsers(dest="plot", required=True, metavar="FIGURE", parser_class=Parser)
+    q = plots.add_parser("curves", help="loss, loss terms and periodic success over steps, runs overlaid")
+    q.add_argument("runs", nargs="+", metavar="RUN", help="run directories (or their train_log.csv)")
+    q.add_argument("--out", default="plots/curves", help="output path without extension (default plots/curves)")
+    q.set_defaults(func=cmd_plot_curves)
+    q = plots.add_parser("leaderboard", help="success with 95%% intervals per task and configuration")
+    q.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default {DEFAULT_RESULTS})")
+    q.add_argument("--out", default="plots/leaderboard", help="output path without extension (default plots/leaderboard)")
+    q.set_defaults(func=cmd_plot_leaderboard)
     return parser
 
 

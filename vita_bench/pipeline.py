@@ -120,6 +120,29 @@ def make_demos(task: str, demos: DemoSpec, data_root: str | Path, execution: Exe
     return store.save(path)
 
 
+def demo_videos(store_path: str | Path, request) -> list[Path]:
+    """Videos of a scripted store's expert attempts (a VideoRequest picks them), written atomically to
+    ``<store>_videos/``; returns the kept files."""
+    from vita_bench.datasets.demos import expert_videos
+    from vita_bench.evaluation.video import EpisodeVideos
+    from vita_bench.fileio import atomic_write_dir
+
+    import zarr
+
+    store_path = Path(store_path)
+    attrs = dict(zarr.open_group(str(store_path), mode="r").attrs)  # the attributes only, not the arrays
+    first, attempts = int(attrs["seed"]), int(attrs["attempts"])
+    target = store_path.with_name(f"{store_path.stem}_videos")
+    names: list[str] = []
+
+    def write(tmp: Path) -> None:
+        names.extend(p.name for p in expert_videos(attrs["task"], range(first, first + attempts),
+                                                   EpisodeVideos(attrs["task"], request, tmp)))
+
+    atomic_write_dir(target, write)
+    return [target / name for name in names]
+
+
 def ensure_demos(run: PlannedRun, data_root: str | Path, execution: Execution, say: Say = print) -> EpisodeStore:
     """The run's demo store: the explicit one, an existing store that holds the set (an image store
     serves a state run), or a newly generated one."""
@@ -217,10 +240,10 @@ def checkpoint_of(directory: Path, protocol: EvalProtocol) -> Path:
 
 
 # -- evaluation --------------------------------------------------------------------------------
-def evaluate(checkpoint: str | Path, protocol: EvalProtocol, execution: Execution) -> EvalResult:
+def evaluate(checkpoint: str | Path, protocol: EvalProtocol, execution: Execution, recorder=None) -> EvalResult:
     return evaluate_checkpoint(checkpoint, protocol, num_envs=execution.envs, vectorization=execution.vectorization,
                                batch_inference=execution.batch_inference, device=execution.device,
-                               progress=execution.progress)
+                               progress=execution.progress, recorder=recorder)
 
 
 def record(result: EvalResult, results: str | Path) -> Path:
