@@ -125,14 +125,19 @@ def ensure_demos(run: PlannedRun, data_root: str | Path, execution: Execution, s
     candidates = [demo_store_path(data_root, spec.task, with_images)]
     if not spec.demos.images:
         candidates.append(demo_store_path(data_root, spec.task, spec.demos))
-    for path in candidates:
-        if path.exists():
-            store = EpisodeStore.load(path)
-            store.check_fits(task_spec, spec.demos.images)
-            return store
-    say(f"no demonstrations at {candidates[-1]}: generating {spec.demos.episodes} scripted {spec.task} episodes "
-        f"(seeds from {spec.demos.seed}{', with images' if spec.demos.images else ', state only'})")
-    return EpisodeStore.load(make_demos(spec.task, spec.demos, data_root, execution, say))
+    # Under the lock of the store this run would generate: concurrent runs (a sweep's jobs) that need
+    # the same missing demos wait for one of them to make it instead of each making it.
+    from vita_bench.fileio import locked
+
+    with locked(candidates[-1]):
+        for path in candidates:
+            if path.exists():
+                store = EpisodeStore.load(path)
+                store.check_fits(task_spec, spec.demos.images)
+                return store
+        say(f"no demonstrations at {candidates[-1]}: generating {spec.demos.episodes} scripted {spec.task} episodes "
+            f"(seeds from {spec.demos.seed}{', with images' if spec.demos.images else ', state only'})")
+        return EpisodeStore.load(make_demos(spec.task, spec.demos, data_root, execution, say))
 
 
 # -- training ----------------------------------------------------------------------------------

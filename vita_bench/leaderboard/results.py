@@ -19,6 +19,10 @@ from vita_bench.fileio import atomic_write, check_writable, locked, remove_stale
 from vita_bench.leaderboard.schema import EPISODE_COLUMNS, RESULT_COLUMNS, EpisodeRow, ResultRow
 
 
+TEXT_COLUMNS = ("row_id", "run_id", "config_id", "protocol_id", "checkpoint_sha256", "demo_store", "overrides")
+"""Read as text: a hex id of digits only (``0123456789``) or with one ``e`` (``12e4``) is not a number."""
+
+
 def episodes_path(results: str | Path) -> Path:
     """``results/results.csv`` -> ``results/results_episodes.csv``."""
     results = Path(results)
@@ -71,14 +75,30 @@ def _append_lines(path: Path, columns: Sequence[str], rows: Sequence[dict]) -> N
 
 def append_result(path: str | Path, row: ResultRow, episodes: Sequence[EpisodeRow] = ()) -> Path:
     """Append one evaluation (and its episodes) under the store's lock."""
+    return append_rows(path, [row.to_dict()], [e.__dict__ for e in episodes])
+
+
+def append_rows(path: str | Path, rows: Sequence[dict], episodes: Sequence[dict] = ()) -> Path:
+    """Append result rows (and episode rows) given as column -> value mappings, e.g. the CSV text
+    of another store's rows (a sweep job's); every row must have exactly this schema's columns."""
     path = Path(path)
+    for what, columns, items in (("result", RESULT_COLUMNS, rows), ("episode", EPISODE_COLUMNS, episodes)):
+        for item in items:
+            if list(item) != list(columns):
+                raise UsageError(f"a {what} row to append to {path} has other columns than this version's store")
     with locked(path):
         for target in (path, episodes_path(path)):  # every writer holds the lock: any temp file is a dead one's
             remove_stale_temps(target, older_than=float("inf"))
         if episodes:
-            _append_lines(episodes_path(path), EPISODE_COLUMNS, [e.__dict__ for e in episodes])
-        _append_lines(path, RESULT_COLUMNS, [row.to_dict()])
+            _append_lines(episodes_path(path), EPISODE_COLUMNS, episodes)
+        _append_lines(path, RESULT_COLUMNS, rows)
     return path
+
+
+def done_keys(path: str | Path) -> set[tuple[str, str]]:
+    """The (run_id, protocol_id) pairs that have a row in the store."""
+    frame = read_results(path)
+    return set(zip(frame["run_id"].astype(str), frame["protocol_id"].astype(str)))
 
 
 def read_results(path: str | Path) -> pd.DataFrame:
@@ -87,7 +107,7 @@ def read_results(path: str | Path) -> pd.DataFrame:
         raise UsageError(f"results store {path} does not exist; run `vita-bench eval` first")
     _check_schema(path, RESULT_COLUMNS)  # reading needs no write access
     try:
-        return pd.read_csv(path)
+        return pd.read_csv(path, dtype=dict.fromkeys(TEXT_COLUMNS, str))
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
         raise UsageError(f"results store {path} is unreadable ({type(exc).__name__}); it was left untouched") from exc
 

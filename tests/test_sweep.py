@@ -1,0 +1,112 @@
+"""Sweeps: the grid and its files (no Ray), then real local Ray sweeps of tiny jobs."""
+
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+
+from cli_helpers import TINY, one_error_line
+from vita_bench.cli import main
+from vita_bench.errors import UsageError
+from vita_bench.leaderboard.results import read_results
+from vita_bench.sweep import SweepSpec, expand, load_sweep_file, parse_grid, parse_seeds
+from vita_bench.sweep.grid import sweep_id
+
+TINY_SET = [TINY[i + 1] for i, flag in enumerate(TINY) if flag == "--set"]
+
+
+def test_seeds_and_grid_parse():
+    assert parse_seeds("0-2,5,1") == [0, 1, 2, 5]
+    assert parse_grid(["lr=1e-3,3e-4", "latent_dim=32"]) == {"lr": ["1e-3", "3e-4"], "latent_dim": ["32"]}
+    for bad in ("2-0", "a", "0,,1", "-1"):
+        with pytest.raises(UsageError, match="seed"):
+            parse_seeds(bad)
+    with pytest.raises(UsageError, match="twice"):
+        parse_grid(["lr=1", "lr=2"])
+    with pytest.raises(UsageError, match="key=v1"):
+        parse_grid(["lr"])
+
+
+def _spec(store, **changes) -> SweepSpec:
+    values = dict(tasks=["PushT"], policies=["vita"], seeds=[0, 1], obs="state", preset="cpu",
+                  overrides=dict(pair.split("=") for pair in TINY_SET), steps=2, batch_size=8,
+                  demos_path=str(store), episodes=1)
+    return SweepSpec(**{**values, **changes})
+
+
+def test_expand_plans_every_cell_and_merges_equal_runs(pusht_store_path):
+    jobs = expand(_spec(pusht_store_path, grid={"lr": ["1e-3", "0.001", "3e-4"]}))
+    # lr=1e-3 and lr=0.001 name one run: 2 distinct values x 2 seeds
+    assert len(jobs) == 4 and len({job.run.run_id for job in jobs}) == 4
+    assert {job.run.seed for job in jobs} == {0, 1}
+    assert {job.run.config_id for job in jobs} == {jobs[0].run.config_id, jobs[2].run.config_id}
+    with pytest.raises(UsageError, match="policy"):  # a bad cell is refused before anything runs
+        expand(_spec(pusht_store_path, policies=["vita", "nope"]))
+    with pytest.raises(UsageError):
+        expand(_spec(pusht_store_path, grid={"lr": ["1e-3", "-1"]}))
+
+
+def test_yaml_and_toml_files_name_the_same_sweep(tmp_path, pusht_store_path):
+    fixed = "\n".join(f"  {pair.split('=')[0]}: {pair.split('=')[1]}" for pair in TINY_SET)
+    (tmp_path / "s.yaml").write_text(
+        f"tasks: [PushT]\npolicies: vita\nseeds: 0-1\nobs: state\npreset: cpu\nsteps: 2\nbatch_size: 8\n"
+        f"episodes: 1\ndemos_path: {pusht_store_path}\ngrid:\n  lr: [1e-3, 3e-4]\noverrides:\n{fixed}\n")
+    fixed_toml = "\n".join(f'{pair.split("=")[0]} = "{pair.split("=")[1]}"' for pair in TINY_SET)
+    (tmp_path / "s.toml").write_text(
+        f'tasks = ["PushT"]\npolicies = ["vita"]\nseeds = [0, 1]\nobs = "state"\npreset = "cpu"\nsteps = 2\n'
+        f'batch_size = 8\nepisodes = 1\ndemos_path = "{pusht_store_path}"\n[grid]\nlr = ["1e-3", "3e-4"]\n'
+        f"[overrides]\n{fixed_toml}\n")
+    ids = {sweep_id(expand(SweepSpec(**load_sweep_file(tmp_path / name)))) for name in ("s.yaml", "s.toml")}
+    assert len(ids) == 1
+    (tmp_path / "bad.yaml").write_text("tasks: [PushT]\npolicies: [vita]\nstep: 3\n")
+    with pytest.raises(UsageError, match="unknown keys step"):
+        load_sweep_file(tmp_path / "bad.yaml")
+    (tmp_path / "bad2.yaml").write_text("tasks: [PushT]\npolicies: [vita]\nsteps: many\n")
+    with pytest.raises(UsageError, match="whole number"):
+        load_sweep_file(tmp_path / "bad2.yaml")
+
+
+def test_sweep_without_tasks_is_one_error_line(workdir, capsys):
+    assert main(["sweep", "--policies", "vita"]) == 2
+    assert "--tasks" in one_error_line(capsys)
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray = pytest.importorskip("ray")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def _sweep_flags(store, *extra: str) -> list[str]:
+    flags = ["sweep", "--tasks", "PushT", "--policies", "vita", "--obs", "state", "--preset", "cpu",
+             "--demos-path", str(store), "--steps", "2", "--batch-size", "8", "--episodes", "1", "--quiet"]
+    for pair in TINY_SET:
+        flags += ["--set", pair]
+    return flags + list(extra)
+
+
+def test_local_ray_sweep_records_skips_and_survives_a_failing_job(local_ray, workdir, pusht_store_path, capsys):
+    # lr=1e30 diverges (a non-finite loss or non-finite actions): that job fails, the other finishes.
+    assert main(_sweep_flags(pusht_store_path, "--seeds", "0", "--set-grid", "lr=3e-4,1e30", "--retries", "0")) == 1
+    assert "1 run, 0 skipped (had results), 1 failed" in capsys.readouterr().out
+    assert len(read_results("results/results.csv")) == 1
+    status = pd.read_csv(next((workdir / "results" / "sweeps").glob("sweep-*[0-9a-f].csv")))
+    assert list(status.status) == ["done", "failed"] and "non-finite" in status.error.iloc[1]
+
+    # A wider sweep reuses the finished job and runs only the new seed; its leaderboard averages both.
+    grown = _sweep_flags(pusht_store_path, "--seeds", "0-1", "--set-grid", "lr=3e-4")
+    assert main(grown) == 0
+    out = capsys.readouterr().out
+    assert "1 run, 1 skipped (had results), 0 failed" in out
+    results = read_results("results/results.csv")
+    assert len(results) == 2 and set(results.seed) == {0, 1}
+    assert all("lr=0.0003" in text for text in results.overrides)
+    newest = max((workdir / "results" / "sweeps").glob("*-leaderboard.csv"), key=lambda path: path.stat().st_mtime)
+    assert pd.read_csv(newest).seeds.tolist() == [2]
+
+    # Rerunning it finds every job done: nothing is submitted.
+    assert main(grown) == 0
+    assert "0 run, 2 skipped" in capsys.readouterr().out
+    assert len(read_results("results/results.csv")) == 2
