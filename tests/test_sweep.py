@@ -110,3 +110,14 @@ def test_local_ray_sweep_records_skips_and_survives_a_failing_job(local_ray, wor
     assert main(grown) == 0
     assert "0 run, 2 skipped" in capsys.readouterr().out
     assert len(read_results("results/results.csv")) == 2
+
+
+def test_done_keys_read_ids_as_text(tmp_path):
+    from vita_bench.leaderboard.results import done_keys
+    from vita_bench.leaderboard.schema import RESULT_COLUMNS
+
+    row = dict.fromkeys(RESULT_COLUMNS, "")
+    row.update(run_id="0123456789", protocol_id="12e45678")  # digits only; digits around one 'e'
+    path = tmp_path / "results.csv"
+    path.write_text(",".join(RESULT_COLUMNS) + "\n" + ",".join(row.values()) + "\n")
+    assert done_keys(path) == {("0123456789", "12e45678")}
