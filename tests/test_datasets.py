@@ -69,7 +69,7 @@ def test_sampler_windows_pad_at_episode_end():
 
 def test_sampler_image_mode_and_epochs():
     store = toy_store()
-    sampler = WindowSampler(store, "image")
+    sampler = WindowSampler(store, "image", horizon=16, n_action_steps=8)
     batch = next(sampler.iterate(4, seed=0))
     assert batch["image"].shape == (4, 4, 4, 3) and batch["image"].dtype == np.uint8
     assert batch["state"].shape == (4, 2)  # image mode observes agent_pos only

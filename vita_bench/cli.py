@@ -5,10 +5,26 @@ from __future__ import annotations
 import argparse
 import os
 import sys
+import textwrap
 from pathlib import Path
 
+from vita_bench import __version__
 from vita_bench.argtypes import whole_number
 from vita_bench.errors import PluginError, UsageError
+
+DESCRIPTION = """\
+Benchmark visuomotor imitation-learning policies (VITA, FM, DP, ACT and plugins) on simulated
+manipulation tasks: generate scripted demonstrations, train a policy, evaluate its success rate
+(with a 95% interval), latency and memory into a results store, and build a leaderboard.
+
+typical use:
+  vita-bench tasks                                      the tasks and their training budgets
+  vita-bench policies --show vita                       a policy's variants, presets and config
+  vita-bench eval --policy vita --task PushT --obs state --preset cpu
+                                                        demos, training and 50 episodes, as needed
+  vita-bench leaderboard --format md                    the results as a table
+
+`vita-bench COMMAND --help` lists a command's flags with their defaults."""
 
 DEFAULT_DATA = "data"
 DEFAULT_RUNS = "runs"
@@ -19,8 +35,38 @@ DEFAULT_ENVS = min(25, os.cpu_count() or 1)
 
 
 # -- helpers ---------------------------------------------------------------------------------
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Descriptions and epilogs as written; every option's help ends with its default.
+
+    A help text that already says its default in words (``default: the task's``) is left alone,
+    and so are switches (``store_true``), whose default is always off.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if ("default" in text or not action.option_strings or action.required or action.default is argparse.SUPPRESS
+                or isinstance(action, (argparse._StoreTrueAction, argparse._VersionAction))):
+            return text
+        return f"{text} (default: {'none' if action.default is None else '%(default)s'})".strip()
+
+
 class Parser(argparse.ArgumentParser):
-    """argparse that reports a bad command line in one line (and where to look), not the usage block."""
+    """argparse that reports a bad command line in one line (and where to look), not the usage block.
+
+    ``epilog`` may be a function: it is called only when the help is shown (listing the policies
+    loads every plugin, which a normal command should not pay for).
+    """
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        if "\n" not in (kwargs.get("description") or "\n"):  # one-paragraph descriptions are wrapped here
+            kwargs["description"] = textwrap.fill(kwargs["description"], 96)
+        super().__init__(*args, **kwargs)
+
+    def format_help(self) -> str:
+        if callable(self.epilog):
+            self.epilog = self.epilog()
+        return super().format_help()
 
     def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
@@ -29,6 +75,39 @@ class Parser(argparse.ArgumentParser):
 positive_int = whole_number(1)
 nonnegative_int = whole_number(0)
 seed_int = whole_number(0, 2**32 - 1)
+
+
+def task_name(text: str) -> str:
+    """``--task``: a registered task in any letter case, returned as its canonical name."""
+    from vita_bench.envs import get_task
+
+    try:
+        return get_task(text).name
+    except UsageError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def _task_names() -> str:
+    from vita_bench.envs import TASKS
+
+    return ", ".join(TASKS)
+
+
+def _policy_epilog() -> str:
+    """The registered policies with their variants and presets (loads every plugin)."""
+    from vita_bench.policies.registry import discover
+
+    lines = ["policies (variants: --set variant=NAME; presets: --preset NAME):"]
+    for name, entry in discover().items():
+        if entry.error:
+            lines.append(f"  {name:<8} broken: {entry.error}")
+            continue
+        config = entry.policy_class.config_class
+        variants = ", ".join(getattr(config, "variants", ())) or "-"
+        presets = ", ".join(sorted(getattr(config, "presets", {}))) or "-"
+        lines.append(f"  {name:<8} variants: {variants}; presets: {presets}")
+    lines.append("`vita-bench policies --show NAME` lists a policy's config fields.")
+    return "\n".join(lines)
 
 
 def _execution(args):
@@ -76,9 +155,57 @@ def cmd_tasks(args) -> int:
     return 0
 
 
+def _first_doc_line(policy_class) -> str:
+    """The class docstring's first line, else its module's (the built-ins document the module)."""
+    import inspect
+
+    doc = policy_class.__doc__ if "__doc__" in vars(policy_class) else None
+    doc = doc or getattr(inspect.getmodule(policy_class), "__doc__", None) or ""
+    lines = doc.strip().splitlines()
+    return lines[0] if lines else ""
+
+
+def show_policy(name: str) -> list[str]:
+    """``policies --show NAME``: a policy's chunking, variants, presets and config fields."""
+    import dataclasses
+    import typing
+
+    from vita_bench.policies.config import field_docs
+    from vita_bench.policies.registry import discover, load_policy_class
+
+    policy_class = load_policy_class(name)
+    entry = discover()[name]
+    config = policy_class.config_class
+    lines = [f"{name}: {entry.target} ({entry.distribution})", f"  {_first_doc_line(policy_class)}",
+             f"  chunks: {policy_class.horizon} actions predicted, {policy_class.n_action_steps} executed; "
+             f"{policy_class.normalization} normalization"]
+    defaults = config()
+    variants = getattr(config, "variants", ())
+    if variants:
+        lines.append(f"  variants (--set variant=NAME): "
+                     + ", ".join(v + (" (default)" if v == defaults.variant else "") for v in variants))
+    presets = getattr(config, "presets", {})
+    lines.append("  presets (--preset NAME):" + ("" if presets else " none"))
+    for preset, values in sorted(presets.items()):
+        lines.append(f"    {preset}: " + ", ".join(f"{k}={v}" for k, v in values.items()))
+    docs = field_docs(config)
+    hints = typing.get_type_hints(config)
+    lines.append(f"  config fields ({config.__name__}; --set NAME=VALUE):")
+    for f in dataclasses.fields(config):
+        hint = hints.get(f.name)
+        kind = hint.__name__ if isinstance(hint, type) else str(hint).replace("typing.", "")
+        lines.append(f"    {f.name}: {kind} = {getattr(defaults, f.name)!r}")
+        if f.name in docs:
+            lines.append(f"        {docs[f.name]}")
+    return lines
+
+
 def cmd_policies(args) -> int:
     from vita_bench.policies.registry import discover
 
+    if args.show:
+        print("\n".join(show_policy(args.show)))
+        return 0
     entries = discover()
     broken = 0
     for name, entry in entries.items():
@@ -86,8 +213,8 @@ def cmd_policies(args) -> int:
             broken += 1
             print(f"{name:<10} BROKEN  {entry.target} ({entry.distribution}): {entry.error}")
         else:
-            doc = (entry.policy_class.__doc__ or "").strip().splitlines()
-            print(f"{name:<10} ok      {entry.target} ({entry.distribution})" + (f"  {doc[0]}" if doc else ""))
+            doc = _first_doc_line(entry.policy_class)
+            print(f"{name:<10} ok      {entry.target} ({entry.distribution})" + (f"  {doc}" if doc else ""))
     if not entries:
         print("no policies registered in the entry-point group vita_bench.policies")
     return 0
@@ -187,37 +314,45 @@ def cmd_leaderboard(args) -> int:
 # -- parser ----------------------------------------------------------------------------------
 def _add_run_args(p, required: bool = True) -> None:
     """The flags that name a run (its RunSpec), and how its demos are found or made."""
-    p.add_argument("--policy", required=required, help="a policy name from `vita-bench policies`")
-    p.add_argument("--task", required=required, help="a task name from `vita-bench tasks`")
+    p.add_argument("--policy", required=required,
+                   help="a registered policy (listed below and by `vita-bench policies`)")
+    p.add_argument("--task", required=required, type=task_name, metavar="TASK",
+                   help=f"one of {_task_names()} (any letter case)")
     p.add_argument("--obs", choices=["image", "state"], default=None,
-                   help="observation mode: image (+ proprio, the paper's setting; default) or state")
-    p.add_argument("--seed", type=seed_int, default=42, help="training seed (default 42)")
-    p.add_argument("--preset", default=None, help="named config preset of the policy, e.g. cpu")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override any policy config field")
+                   help="observation mode: image (+ proprio, the paper's setting; default: image) or state "
+                        "(proprio + environment state)")
+    p.add_argument("--seed", type=seed_int, default=42, help="training seed")
+    p.add_argument("--preset", default=None,
+                   help="named config preset of the policy, e.g. cpu (default: none, the paper's config)")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a field of the policy's config, repeatable, e.g. variant=grid "
+                        "(default: none; fields: `vita-bench policies --show POLICY`)")
     p.add_argument("--steps", type=positive_int, default=None,
-                   help="total training budget in steps, part of the run's identity (default: the task's)")
-    p.add_argument("--batch-size", type=positive_int, default=128, help="training batch size (default 128)")
+                   help="total training budget in steps, part of the run's identity (default: the task's, "
+                        "see `vita-bench tasks`)")
+    p.add_argument("--batch-size", type=positive_int, default=128, help="training batch size")
     p.add_argument("--demo-episodes", type=positive_int, default=None,
                    help="scripted demos the run trains on (default: the paper's count)")
-    p.add_argument("--demo-seed", type=seed_int, default=0, help="seed of the first demo attempt (default 0)")
-    p.add_argument("--demos-path", default=None, help="train on this episode store instead of scripted demos")
-    p.add_argument("--data", default=DEFAULT_DATA, help="root of the demo stores (default ./data)")
-    p.add_argument("--runs", default=DEFAULT_RUNS, help="root of run directories (default ./runs)")
-    p.add_argument("--run-dir", default=None, help="run directory (default RUNS/TASK/<run name and id>)")
+    p.add_argument("--demo-seed", type=seed_int, default=0, help="seed of the first demo attempt")
+    p.add_argument("--demos-path", default=None,
+                   help="train on this episode store (default: none, scripted demos under --data)")
+    p.add_argument("--data", default=DEFAULT_DATA, help="root of the demo stores")
+    p.add_argument("--runs", default=DEFAULT_RUNS, help="root of run directories")
+    p.add_argument("--run-dir", default=None, help="run directory (default: RUNS/TASK/<run name and id>)")
 
 
 def _add_execution_args(p) -> None:
     """How the work runs: never part of an identity."""
-    p.add_argument("--device", default="auto", help="auto (CUDA when present), cpu or cuda (default auto)")
+    p.add_argument("--device", default="auto", help="auto (CUDA, then MPS, then the CPU), cpu, cuda or mps")
     p.add_argument("--demo-workers", type=positive_int, default=DEFAULT_DEMO_WORKERS,
-                   help=f"processes that generate missing demos (default {DEFAULT_DEMO_WORKERS}: the CPUs, at most 8)")
-    p.add_argument("--eval-episodes", type=positive_int, default=50, help="episodes per periodic evaluation (default 50)")
+                   help="processes that generate missing demos (default here: %(default)s, the CPUs, at most 8)")
+    p.add_argument("--eval-episodes", type=positive_int, default=50, help="episodes per periodic evaluation")
     p.add_argument("--eval-seed", type=seed_int, default=100_000,
-                   help="seed of evaluation episode 0; episode k runs seed + k (default 100000)")
+                   help="seed of evaluation episode 0; episode k runs seed + k")
     p.add_argument("--envs", type=positive_int, default=DEFAULT_ENVS,
-                   help=f"parallel evaluation environments (default {DEFAULT_ENVS}: the CPUs, at most 25)")
+                   help="parallel evaluation environments (default here: %(default)s, the CPUs, at most 25)")
     p.add_argument("--vectorization", choices=["async", "sync"], default="async",
-                   help="worker processes (async, default) or one process (sync)")
+                   help="worker processes (async) or one process (sync)")
     p.add_argument("--batch-inference", action="store_true",
                    help="batch the episodes that need a chunk at the same step (faster on a GPU; results then "
                         "depend on --envs in the last bits)")
@@ -225,56 +360,78 @@ def _add_execution_args(p) -> None:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = Parser(prog="vita-bench", description=__doc__)
+    parser = Parser(prog="vita-bench", description=DESCRIPTION)
+    parser.add_argument("--version", action="version", version=f"vita-bench {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND", parser_class=Parser)
 
-    sub.add_parser("tasks", help="list the registered tasks").set_defaults(func=cmd_tasks)
-    sub.add_parser("policies", help="list the registered policies (and broken plugins)").set_defaults(func=cmd_policies)
+    p = sub.add_parser("tasks", help="list the registered tasks (dimensions, camera, default training budget)",
+                       description="The registered tasks as a Markdown table.")
+    p.set_defaults(func=cmd_tasks)
+    p = sub.add_parser("policies", help="list the registered policies (and broken plugins), or show one",
+                       description="The registered policies and plugins (broken ones with why), or one "
+                                   "policy's variants, presets and config fields.")
+    p.add_argument("--show", metavar="NAME", default=None,
+                   help="show this policy's chunking, variants, presets and config fields with defaults "
+                        "(default: none, list all)")
+    p.set_defaults(func=cmd_policies)
 
-    p = sub.add_parser("demos", help="scripted demonstrations -> episode store")
-    p.add_argument("--task", required=True)
-    p.add_argument("--episodes", type=positive_int, default=None, help="successful episodes (default: paper count)")
-    p.add_argument("--seed", type=seed_int, default=0, help="first episode seed (default 0)")
+    p = sub.add_parser("demos", help="scripted demonstrations -> episode store",
+                       description="Run a task's scripted expert and save its successful episodes.")
+    p.add_argument("--task", required=True, type=task_name, metavar="TASK",
+                   help=f"one of {_task_names()} (any letter case)")
+    p.add_argument("--episodes", type=positive_int, default=None,
+                   help="successful episodes (default: the paper's count, see `vita-bench tasks`)")
+    p.add_argument("--seed", type=seed_int, default=0, help="first episode seed")
     p.add_argument("--no-images", action="store_true", help="skip camera images (state-only training)")
     p.add_argument("--workers", type=positive_int, default=DEFAULT_DEMO_WORKERS,
-                   help=f"expert processes (default {DEFAULT_DEMO_WORKERS}: the CPUs, at most 8); "
-                        "the store does not depend on it")
-    p.add_argument("--data", default=DEFAULT_DATA)
+                   help="expert processes; the store does not depend on it "
+                        "(default here: %(default)s, the CPUs, at most 8)")
+    p.add_argument("--data", default=DEFAULT_DATA, help="root of the demo stores")
     p.add_argument("--out", default=None,
-                   help="store path (default DATA/TASK/demos-<N>ep-seed<S>[-state].zarr, where train and eval look)")
-    p.add_argument("--quiet", action="store_true")
+                   help="store path (default: DATA/TASK/demos-<N>ep-seed<S>[-state].zarr, where train and "
+                        "eval look)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_demos)
 
-    p = sub.add_parser("train", help="train a policy; checkpoints in a run directory")
+    p = sub.add_parser("train", help="train a policy; checkpoints in a run directory",
+                       description="Train the run the flags name (generating its demos if missing); running "
+                                   "it again resumes it or says it is complete.", epilog=_policy_epilog)
     _add_run_args(p)
     _add_execution_args(p)
-    p.add_argument("--eval-every", type=nonnegative_int, default=200, help="periodic evaluation (0: off; default 200)")
+    p.add_argument("--eval-every", type=nonnegative_int, default=200,
+                   help="steps between periodic evaluations (0: off)")
     p.set_defaults(func=cmd_train)
 
-    p = sub.add_parser("eval", help="evaluate (success, latency, memory) -> results store")
+    p = sub.add_parser("eval", help="evaluate (success, latency, memory) -> results store",
+                       description="Evaluate the run the flags name (training it first if it has no complete "
+                                   "checkpoint) or a --checkpoint file, and append a row to the results store.",
+                       epilog=_policy_epilog)
     _add_run_args(p, required=False)
     _add_execution_args(p)
     p.add_argument("--checkpoint", default=None,
                    help="evaluate this file (its policy, task and obs mode come from it); default: the run the "
                         "flags name, trained first if it has no complete checkpoint")
     p.add_argument("--best", action="store_true", help="evaluate the run's best.pt instead of last.pt")
-    p.add_argument("--episodes", type=positive_int, default=50, help="evaluation episodes (default 50)")
+    p.add_argument("--episodes", type=positive_int, default=50, help="evaluation episodes")
     p.add_argument("--eval-every", type=nonnegative_int, default=0,
-                   help="periodic evaluation if eval has to train (default 0: off)")
-    p.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default {DEFAULT_RESULTS})")
+                   help="periodic evaluation if eval has to train (0: off)")
+    p.add_argument("--results", default=DEFAULT_RESULTS, help="results store")
     p.set_defaults(func=cmd_eval)
 
-    p = sub.add_parser("bench", help="efficiency table: parameters, latency, peak memory (Table 1)")
+    p = sub.add_parser("bench", help="efficiency table: parameters, latency, peak memory (Table 1)",
+                       description="Build every policy variant at the paper's sizes and measure parameters, "
+                                   "latency and peak memory on one device.")
     from vita_bench.evaluation import bench
 
     bench.add_arguments(p)
     p.set_defaults(func=bench.cmd_bench)
 
-    p = sub.add_parser("leaderboard", help="results store -> leaderboard table")
-    p.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default {DEFAULT_RESULTS})")
+    p = sub.add_parser("leaderboard", help="results store -> leaderboard table",
+                       description="Average the results store's rows over seeds into a leaderboard.")
+    p.add_argument("--results", default=DEFAULT_RESULTS, help="results store")
     p.add_argument("--format", choices=["csv", "md", "tex"], default="csv",
-                   help="csv (every column, default), md or tex (the compact table papers and READMEs show)")
-    p.add_argument("--out", default=None, help="output file (default results/leaderboard.<format>)")
+                   help="csv (every column), md or tex (the compact table papers and READMEs show)")
+    p.add_argument("--out", default=None, help="output file (default: results/leaderboard.<format>)")
     p.set_defaults(func=cmd_leaderboard)
     return parser
 

@@ -89,7 +89,7 @@ def plan_run(
     else:
         demos = DemoSpec(episodes=demo_episodes or task_spec.paper_demos, seed=demo_seed, images=images)
     spec = RunSpec(
-        task=task, policy=policy, variant=str(getattr(config, "variant", "default")), obs_mode=obs_mode,
+        task=task_spec.name, policy=policy, variant=str(getattr(config, "variant", "default")), obs_mode=obs_mode,
         preset=preset, overrides=canonical_overrides(config_class, preset, config), seed=seed,
         steps=steps or task_spec.default_train_steps, batch_size=batch_size, demos=demos,
     )
@@ -108,6 +108,7 @@ def make_demos(task: str, demos: DemoSpec, data_root: str | Path, execution: Exe
     from vita_bench.datasets.demos import generate_demos
     from vita_bench.fileio import check_writable
 
+    task = get_task(task).name  # the store's path and attributes use the canonical spelling
     path = check_writable(path or demo_store_path(data_root, task, demos))
     store, report = generate_demos(task, demos.episodes, seed=demos.seed, with_images=demos.images,
                                    progress=execution.progress, workers=execution.demo_workers)

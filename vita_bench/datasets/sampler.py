@@ -20,8 +20,8 @@ class WindowSampler:
         self,
         store: EpisodeStore,
         obs_mode: str,
-        horizon: int = 16,
-        n_action_steps: int = 8,
+        horizon: int,
+        n_action_steps: int,
         n_obs_steps: int = 1,
         image_key: str = "img",
     ):
@@ -32,9 +32,8 @@ class WindowSampler:
             [np.asarray(store.data[k], dtype=np.float32) for k in state_keys(obs_mode)], axis=-1
         )
         self.action = np.asarray(store.data["action"], dtype=np.float32)
+        # EpisodeStore.check_fits has refused an image run on a store without images.
         self.images = store.data[image_key] if obs_mode == "image" else None
-        if obs_mode == "image" and self.images is None:
-            raise KeyError(f"image observations need data/{image_key} in the store")
         drop = max(horizon - n_action_steps - n_obs_steps + 1, 0)
         starts, last = [], []
         for start, end in store.episode_bounds():

@@ -28,9 +28,11 @@ def register_task(spec: TaskSpec) -> TaskSpec:
 
 
 def get_task(name: str) -> TaskSpec:
-    if name not in TASKS:
+    """The task named ``name`` in any letter case (``threadneedle``); its ``.name`` is canonical."""
+    spec = TASKS.get(name) or {key.lower(): s for key, s in TASKS.items()}.get(str(name).lower())
+    if spec is None:
         raise UsageError(f"unknown task {name!r}; valid tasks: {', '.join(sorted(TASKS))}")
-    return TASKS[name]
+    return spec
 
 
 def make_env(name: str, **kwargs: Any) -> gym.Env:

@@ -7,8 +7,11 @@ defaults are the paper's hyperparameters. ``presets`` maps a preset name to fiel
 
 from __future__ import annotations
 
+import ast
 import dataclasses
+import inspect
 import json
+import textwrap
 import typing
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -18,17 +21,28 @@ from vita_bench.errors import UsageError
 
 @dataclass
 class PolicyConfig:
+    """Fields every policy has; each field's docstring is what ``vita-bench policies --show`` prints."""
+
     # optimizer (paper: AdamW 1e-4, betas (0.95, 0.999), wd 1e-6, 500 warm-up steps, cosine, clip 1)
     optimizer: str = "adamw"
+    """``"adamw"`` or ``"adam"``."""
     lr: float = 1e-4
+    """Peak learning rate (linear warm-up, then cosine decay to 0 at the run's last step)."""
     backbone_lr_scale: float = 1.0
+    """The image backbone (``observer.backbone``) trains at ``lr`` times this."""
     betas: tuple[float, float] = (0.95, 0.999)
+    """Adam betas."""
     eps: float = 1e-8
+    """Adam epsilon."""
     weight_decay: float = 1e-6
     warmup_steps: int = 500
+    """Steps of linear learning-rate warm-up from 0."""
     grad_clip_norm: float = 1.0
+    """Gradient-norm clipping threshold (0: off)."""
     ema: bool = True
+    """Evaluate and checkpoint an exponential moving average of the weights."""
     ema_max_decay: float = 0.9999
+    """Ceiling of the EMA's warm-up decay schedule."""
     # observation encoder
     backbone_weights: str | None = None
     """``None`` (train from scratch), ``"imagenet"`` (torchvision's weights API) or a file path."""
@@ -38,6 +52,9 @@ class PolicyConfig:
     """Width of the state MLP encoder (state mode)."""
 
     presets: ClassVar[dict[str, dict[str, Any]]] = {}
+    """Named field overrides (``--preset NAME``); the ``cpu`` preset shrinks the networks."""
+    variants: ClassVar[tuple[str, ...]] = ()
+    """Valid values of the config's ``variant`` field (a policy with variants declares both)."""
 
     def __post_init__(self) -> None:
         self.validate()
@@ -49,6 +66,8 @@ class PolicyConfig:
         :func:`check_positive` and :func:`check_nonnegative`.
         """
         check_choice(self, "optimizer", OPTIMIZER_NAMES)
+        if self.variants:
+            check_choice(self, "variant", self.variants)
         check_choice(self, "eval_crop", ("random", "center"))
         check_positive(self, "lr", "eps", "state_hidden_dim")
         check_nonnegative(self, "backbone_lr_scale", "weight_decay", "warmup_steps", "grad_clip_norm")
@@ -141,6 +160,26 @@ def canonical_overrides(config_class: type, preset: str | None, config) -> tuple
     resolved = dataclasses.asdict(config)
     text = {k: v if isinstance(v, str) else json.dumps(v) for k, v in resolved.items()}
     return tuple((k, text[k]) for k in sorted(resolved) if resolved[k] != base[k])
+
+
+def field_docs(config_class: type) -> dict[str, str]:
+    """Each field's attribute docstring (the string literal after it) on one line; a subclass that
+    redefines a field without one keeps its base class's."""
+    docs: dict[str, str] = {}
+    for cls in reversed(config_class.__mro__):
+        if not dataclasses.is_dataclass(cls):
+            continue
+        try:
+            tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+        except (OSError, TypeError, SyntaxError):  # no source (built in a REPL, frozen): no docs
+            continue
+        body = tree.body[0].body if tree.body and isinstance(tree.body[0], ast.ClassDef) else []
+        for stmt, after in zip(body, body[1:]):
+            if (isinstance(stmt, ast.AnnAssign) and isinstance(stmt.target, ast.Name)
+                    and isinstance(after, ast.Expr) and isinstance(after.value, ast.Constant)
+                    and isinstance(after.value.value, str)):
+                docs[stmt.target.id] = " ".join(inspect.cleandoc(after.value.value).split())
+    return {f.name: docs[f.name] for f in dataclasses.fields(config_class) if f.name in docs}
 
 
 def parse_overrides(pairs: list[str] | None) -> dict[str, str]:

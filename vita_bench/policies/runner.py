@@ -44,7 +44,7 @@ def make_policy_spec(task: str, obs_mode: str, policy_class: type[Policy] = Poli
     state_dim = t.state_dim + (t.env_state_dim if obs_mode == "state" else 0)
     image_shape = (3, *t.image_size) if obs_mode == "image" else None
     return PolicySpec(
-        task=task,
+        task=t.name,
         obs_mode=obs_mode,
         action_dim=t.action_dim,
         state_dim=state_dim,

@@ -22,7 +22,6 @@ from torch import nn
 
 from vita_bench.policies.act.configuration import ACTConfig
 from vita_bench.policies.base import Policy, PolicySpec
-from vita_bench.policies.common.cache import backbone_param_groups
 from vita_bench.policies.common.observers import FEATURE_DIM, ImageObserver, StateObserver
 
 ACTIVATIONS = {"relu": F.relu, "gelu": F.gelu, "glu": F.glu}
@@ -193,9 +192,6 @@ class ACTPolicy(Policy):
         builds the memory, and the decoder's cross-attention to it."""
         cross = [m for layer in self.decoder.layers for m in (layer.cross_attn, layer.norm2)]
         return [self.state_proj, self.obs_proj, self.pos_1d, self.encoder, *cross]
-
-    def parameter_groups(self, lr):
-        return backbone_param_groups(self, getattr(self.observer, "backbone", None), lr, self.config.backbone_lr_scale)
 
     def encode_observation(self, obs):
         return {"state": obs["state"], "visual": self.observer(obs)}

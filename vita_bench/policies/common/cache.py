@@ -1,5 +1,4 @@
-"""Inference caches for tensors that depend only on weights and a fixed solver grid, and the
-backbone / head split of the optimizer's parameter groups."""
+"""Inference caches for tensors that depend only on weights and a fixed solver grid."""
 
 from __future__ import annotations
 
@@ -28,14 +27,3 @@ class WeightCache:
                 self._value = compute()
             self._key = key
         return self._value
-
-
-def backbone_param_groups(policy: nn.Module, backbone: nn.Module | None, lr: float, scale: float) -> list[dict]:
-    """Two groups: the image backbone at ``lr * scale`` and everything else at ``lr``."""
-    backbone_ids = {id(p) for p in backbone.parameters()} if backbone is not None else set()
-    head = [p for p in policy.parameters() if p.requires_grad and id(p) not in backbone_ids]
-    groups = [{"params": head, "lr": lr}]
-    back = [p for p in (backbone.parameters() if backbone is not None else ()) if p.requires_grad]
-    if back:
-        groups.append({"params": back, "lr": lr * scale})
-    return groups

@@ -17,7 +17,7 @@ from diffusers import DDPMScheduler
 from vita_bench.errors import UsageError
 from vita_bench.policies import noise
 from vita_bench.policies.base import Policy, PolicySpec
-from vita_bench.policies.common.cache import WeightCache, backbone_param_groups
+from vita_bench.policies.common.cache import WeightCache
 from vita_bench.policies.common.observers import make_observer
 from vita_bench.policies.common.unet import ConditionalUnet1d
 from vita_bench.policies.dp.configuration import DPConfig
@@ -47,12 +47,6 @@ class DPPolicy(Policy):
 
     def conditioning_modules(self):
         return self.unet.film_modules()
-
-    def parameter_groups(self, lr):
-        return backbone_param_groups(self, getattr(self.observer, "backbone", None), lr, self.config.backbone_lr_scale)
-
-    def encode_observation(self, obs):
-        return self.observer(obs)
 
     def _step_embeddings(self, device, dtype) -> torch.Tensor:
         steps = self.scheduler.timesteps

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from vita_bench.policies.config import PolicyConfig, check_choice, check_nonnegative, check_positive
+from vita_bench.policies.config import PolicyConfig, check_nonnegative, check_positive
 
 VARIANTS = ("transformer", "mlp", "unet", "cross")
 
@@ -34,6 +34,7 @@ class FMConfig(PolicyConfig):
     unet_kernel_size: int = 5
     unet_groups: int = 8
 
+    variants: ClassVar[tuple[str, ...]] = VARIANTS
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         "cpu": {
             "hidden_dim": 128,
@@ -50,7 +51,6 @@ class FMConfig(PolicyConfig):
 
     def validate(self) -> None:
         super().validate()
-        check_choice(self, "variant", VARIANTS)
         check_positive(self, "hidden_dim", "num_layers", "num_heads", "mlp_ratio", "time_sinusoid_dim", "euler_steps",
                        "unet_down_dims", "unet_step_embed_dim", "unet_kernel_size", "unet_groups")
         check_nonnegative(self, "dropout", "sigma_min")

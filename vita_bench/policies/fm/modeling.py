@@ -22,7 +22,7 @@ from torch import nn
 from vita_bench.errors import UsageError
 from vita_bench.policies import noise
 from vita_bench.policies.base import Policy, PolicySpec
-from vita_bench.policies.common.cache import WeightCache, backbone_param_groups
+from vita_bench.policies.common.cache import WeightCache
 from vita_bench.policies.common.layers import TimeEmbedding
 from vita_bench.policies.common.observers import make_observer
 from vita_bench.policies.common.transformer import AdaLNBlock, CrossAttnBlock, MLPAdaLNBlock, init_flow_weights
@@ -138,12 +138,6 @@ class FMPolicy(Policy):
 
     def conditioning_modules(self):
         return self.net.conditioning_modules()
-
-    def parameter_groups(self, lr):
-        return backbone_param_groups(self, getattr(self.observer, "backbone", None), lr, self.config.backbone_lr_scale)
-
-    def encode_observation(self, obs):
-        return self.observer(obs)
 
     def velocity(self, x: torch.Tensor, t: torch.Tensor, features: torch.Tensor) -> torch.Tensor:
         return self.net.step(x, self.net.contexts(features, self.net.embed_time(t)))

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from vita_bench.policies.config import PolicyConfig, check_choice, check_nonnegative, check_positive
+from vita_bench.policies.config import PolicyConfig, check_nonnegative, check_positive
 
 VARIANTS = ("mlp", "grid")
 
@@ -44,6 +44,7 @@ class VITAConfig(PolicyConfig):
     """Action VAE ablation: the encoder predicts (mu, log var); KL weighted by ``kl_weight``."""
     kl_weight: float = 1e-6
 
+    variants: ClassVar[tuple[str, ...]] = VARIANTS
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         # The quick main job: 10000 PushT steps of batch 128, 9-12 minutes on a 2-core CPU.
         "cpu": {
@@ -58,7 +59,6 @@ class VITAConfig(PolicyConfig):
 
     def validate(self) -> None:
         super().validate()
-        check_choice(self, "variant", VARIANTS)
         check_positive(self, "latent_dim", "flow_layers", "flow_mlp_ratio", "time_sinusoid_dim", "flow_heads",
                        "encoder_layers", "decoder_blocks", "euler_steps", "contrastive_temperature")
         check_nonnegative(self, "flow_dropout", "sigma", "fm_weight", "ae_weight", "fld_weight", "flc_weight",

@@ -208,9 +208,6 @@ class VITAPolicy(Policy):
         self._inference_modulations: tuple | None = None
 
     # -- parts -----------------------------------------------------------------------------
-    def encode_observation(self, obs):
-        return self.observer(obs)
-
     def encode_actions(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
         """z1 and, for the variational ablation, the KL term."""
         out = self.action_encoder(actions)
