@@ -4,7 +4,7 @@ import torch
 
 from vita_bench.evaluation.efficiency import count_parameters, measure_latency, peak_memory_bytes
 from vita_bench.evaluation.rollout import run_episodes
-from vita_bench.evaluation.stats import wilson_interval
+from vita_bench.stats import wilson_interval
 
 
 def test_wilson_interval_known_values():

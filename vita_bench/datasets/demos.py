@@ -22,6 +22,7 @@ from vita_bench.datasets.store import LOWDIM_KEYS, EpisodeStore
 from vita_bench.envs import get_task, make_env, make_expert
 from vita_bench.envs.processes import worker_start_method
 from vita_bench.progress import progress_bar
+from vita_bench.stats import wilson_interval
 
 
 @dataclass
@@ -175,8 +176,6 @@ def expert_trial(task: str, episodes: int, seed: int = 0, with_images: bool = Fa
     Returns successes, the success rate with its 95% Wilson interval, the mean episode length,
     episodes per minute and the seeds that failed.
     """
-    from vita_bench.evaluation.stats import wilson_interval
-
     wins, lengths, failed, t0 = 0, [], [], time.perf_counter()
     seeds = range(seed, seed + episodes)
     with recorded_episodes(task, seeds, with_images, workers) as results:

@@ -27,7 +27,7 @@ from vita_bench.evaluation.efficiency import (
     resident_bytes,
 )
 from vita_bench.evaluation.rollout import run_episodes
-from vita_bench.evaluation.stats import wilson_interval
+from vita_bench.stats import wilson_interval
 from vita_bench.leaderboard.schema import EpisodeRow, ResultRow
 from vita_bench.policies.runner import PolicyRunner
 from vita_bench.runspec import EvalProtocol

@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from vita_bench.evaluation.stats import wilson_interval
+from vita_bench.stats import wilson_interval
 from vita_bench.leaderboard.schema import PROTOCOL_COLUMNS, RUN_COLUMNS
 
 GROUP = ["config_id", "protocol_id", "device"]
