@@ -194,7 +194,3 @@ def expert_trial(task: str, episodes: int, seed: int = 0, with_images: bool = Fa
         "episodes_per_min": 60.0 * episodes / max(seconds, 1e-9),
         "failed_seeds": failed,
     }
-
-
-def default_store_path(data_root: str | Path, task: str) -> Path:
-    return Path(data_root) / task / "demos.zarr"

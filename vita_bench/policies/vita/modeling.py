@@ -72,7 +72,7 @@ class ActionDecoder(nn.Module):
 
 
 class FlowLayer(nn.Module):
-    """x + gate * MLP(modulate(LN(x), shift, scale)), modulation from the time embedding."""
+    """x + gate * MLP(LN(x) * (1 + scale) + shift), modulation from the time embedding."""
 
     def __init__(self, dim: int, mlp_ratio: float):
         super().__init__()
