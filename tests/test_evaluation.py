@@ -43,3 +43,21 @@ def test_rollouts_are_seeded_and_independent_of_worker_count(vectorization):
     assert a.seeds == [7, 8, 9] and a.n == 3
     assert a.metrics["coverage"] == b.metrics["coverage"]
     assert a.lengths == [300, 300, 300]
+
+
+def test_progress_bar_counts_finished_episodes(monkeypatch):
+    """Every redraw of the eval bar shows successes over the episodes finished so far."""
+    import io
+    import re
+
+    from tqdm import tqdm
+
+    from vita_bench.evaluation import rollout
+
+    screen = io.StringIO()
+    monkeypatch.setattr(rollout, "progress_bar", lambda **kw: tqdm(**kw, file=screen, mininterval=0, miniters=1))
+    run_episodes(follow_agent, "PushT", "state", 3, seed=7, num_envs=2, vectorization="sync", progress=True)
+    draws = [(int(n), int(wins), int(of)) for n, wins, of in
+             re.findall(r"(\d+)/3 \[[^\]]*success=(\d+)/(\d+)\]", screen.getvalue())]
+    assert [n for n, _, _ in draws][-1] == 3 and {n for n, _, _ in draws} == {1, 2, 3}
+    assert all(of == n and wins <= n for n, wins, of in draws), draws

@@ -106,7 +106,7 @@ def run_episodes(
         return obs
 
     bar = progress_bar(total=n_episodes, desc=f"eval {task}", unit="ep", disable=not progress)
-    finished_successes = 0
+    finished = finished_successes = 0
     try:
         obs = assign(np.ones(num_envs, dtype=bool))
         while any(ep is not None for ep in slot_episode):
@@ -128,9 +128,11 @@ def run_episodes(
                     metrics[m][ep] = max(metrics[m][ep], float(info[m][i]))
                 if terminated[i] or truncated[i]:
                     done[i] = True
+                    finished += 1
                     finished_successes += successes[ep]
+                    # the postfix first: update() redraws the bar, with the postfix set before it
+                    bar.set_postfix(success=f"{finished_successes}/{finished}", refresh=False)
                     bar.update(1)
-                    bar.set_postfix(success=f"{finished_successes}/{bar.n}", refresh=False)
             if done.any():
                 obs = assign(done)
     finally:
