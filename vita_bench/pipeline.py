@@ -145,6 +145,7 @@ def periodic_evaluator(spec: RunSpec, options: TrainOptions, execution: Executio
     """The periodic evaluation a training run calls: (success rate, episodes) of a runner."""
 
     def evaluate_runner(runner) -> tuple[float, int]:
+        runner.eval()  # without EMA this is the training model itself (the trainer sets train() again)
         result = run_episodes(runner.predict_actions, spec.task, spec.obs_mode, options.eval_episodes,
                               options.eval_seed, num_envs=execution.envs, vectorization=execution.vectorization,
                               progress=False, batch_inference=execution.batch_inference)

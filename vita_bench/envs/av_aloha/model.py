@@ -3,7 +3,7 @@
 Two 6-DoF ViperX-300s-style manipulators (``left_*`` at -x, ``right_*`` at +x) with parallel
 grippers, a 7-DoF camera arm (``middle_*``) carrying the stereo pair ``zed_cam_left`` /
 ``zed_cam_right``, a table and the front frame.  Kinematics, joint ranges, gains, damping,
-masses and physics options follow the AV-ALOHA simulator (see ``AV_ALOHA_FACTS.md``); the
+masses and physics options follow the AV-ALOHA simulator (the ``gym_av_aloha`` package's MJCF); the
 geometry is our own (capsules and boxes), kept coarse so that software rendering is cheap.
 
 Actuators are declared in the order of the 21-D action: left arm (6) + left gripper,

@@ -20,7 +20,9 @@ from vita_bench.policies.common.observers import make_observer
 @dataclass
 class MLPConfig(PolicyConfig):
     hidden_dim: int = 256
+    """Width of the head's hidden layers."""
     layers: int = 2
+    """Hidden layers of the head."""
 
     presets: ClassVar[dict[str, dict[str, Any]]] = {"cpu": {"hidden_dim": 128, "state_hidden_dim": 128}}
 
@@ -37,13 +39,10 @@ class MLPPolicy(Policy):
 
     def __init__(self, config: MLPConfig, spec: PolicySpec):
         super().__init__(config, spec)
-        self.observer = make_observer(spec, config)
+        self.observer = make_observer(spec, config)  # the shared encoder: Policy.encode_observation calls it
         dims = [self.observer.out_dim] + [config.hidden_dim] * config.layers
         blocks = [m for a, b in zip(dims, dims[1:]) for m in (nn.Linear(a, b), nn.GELU())]
         self.head = nn.Sequential(*blocks, nn.Linear(dims[-1], spec.horizon * spec.action_dim))
-
-    def encode_observation(self, obs):
-        return self.observer(obs)
 
     def predict_from_features(self, features):
         return self.head(features).view(-1, self.spec.horizon, self.spec.action_dim)
