@@ -71,3 +71,17 @@ def test_variational_ablation_adds_kl_and_horizon_check():
 
     with pytest.raises(UsageError, match="divisible by 16"):
         VITAPolicy(tiny_config(), dataclasses.replace(STATE_SPEC, horizon=12))
+
+
+def test_backbone_lr_scale_reaches_the_optimizer():
+    """`--set backbone_lr_scale=0.25` gives VITA's ResNet its own learning rate (the base's groups)."""
+    from vita_bench.policies.config import build_config
+    from vita_bench.training.schedule import make_optimizer
+
+    config = build_config(VITAConfig, None, {"backbone_lr_scale": "0.25", "latent_dim": "32", "flow_layers": "1"})
+    policy = VITAPolicy(config, IMAGE_SPEC)
+    head, backbone = make_optimizer(policy).param_groups
+    assert (head["lr"], backbone["lr"]) == (1e-4, 2.5e-5)
+    assert {id(p) for p in backbone["params"]} == {id(p) for p in policy.observer.backbone.parameters()}
+    assert len(head["params"]) + len(backbone["params"]) == len(list(policy.parameters()))
+    assert len(make_optimizer(VITAPolicy(config, STATE_SPEC)).param_groups) == 1  # no backbone in state mode

@@ -65,7 +65,7 @@ def add_arguments(p) -> None:
     p.add_argument("--state-dim", type=positive, default=21, help="without --task (default 21)")
     p.add_argument("--image-size", type=image_size, default="240x320", help="HxW of the one camera without --task")
     p.add_argument("--policies", default="all", help="comma-separated policy names to include (default all)")
-    p.add_argument("--device", default="auto")
+    p.add_argument("--device", default="auto", help="auto (CUDA, then MPS, then the CPU), cpu, cuda or mps")
     p.add_argument("--calls", type=positive, default=100, help="timed calls per latency figure (default 100)")
     p.add_argument("--train-steps", type=positive, default=5, help="timed training steps (default 5)")
     p.add_argument("--batch-size", type=positive, default=128, help="training batch size (default 128)")

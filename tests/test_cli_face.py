@@ -1,0 +1,97 @@
+"""What a user sees first: --version, help with defaults and valid names, one-line refusals,
+task names in any case, and `policies --show`."""
+
+from __future__ import annotations
+
+import argparse
+
+import pytest
+
+from cli_helpers import one_error_line
+from vita_bench import __version__
+from vita_bench.cli import HelpFormatter, build_parser, main, show_policy
+from vita_bench.envs import TASKS
+from vita_bench.pipeline import plan_run
+from vita_bench.policies.act.configuration import ACTConfig
+from vita_bench.policies.config import field_docs
+
+
+def subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
+    action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(action.choices)
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["--version"])
+    assert exit_.value.code == 0 and capsys.readouterr().out.strip() == f"vita-bench {__version__}"
+
+
+def test_top_level_help_is_for_users():
+    text = build_parser().format_help()
+    assert "typical use:" in text and "vita-bench eval --policy vita --task PushT" in text
+    assert "calls the library" not in text  # the module's developer docstring stays out
+
+
+def test_every_flag_of_every_command_shows_its_default():
+    for name, sub in subparsers(build_parser()).items():
+        formatter = HelpFormatter(name)
+        for action in sub._actions:
+            if action.required or isinstance(action, (argparse._HelpAction, argparse._StoreTrueAction)):
+                continue
+            text = formatter._get_help_string(action) % vars(action) if action.help else ""
+            assert "default" in text, f"vita-bench {name} {'/'.join(action.option_strings)}: {text!r}"
+
+
+def test_help_lists_valid_tasks_policies_presets_and_variants():
+    commands = subparsers(build_parser())
+    train = commands["train"].format_help()
+    assert all(task in train for task in TASKS)
+    assert "vita     variants: mlp, grid; presets: cpu" in train and "fm       variants: transformer" in train
+    assert "dp       variants: -; presets: cpu" in commands["eval"].format_help()
+    assert all(task in commands["demos"].format_help() for task in TASKS)
+
+
+@pytest.mark.parametrize("args, valid", [
+    (["--policy", "nope", "--task", "PushT"], "valid policies: act, dp, fm, vita"),
+    (["--policy", "vita", "--task", "PushT", "--preset", "fast"], "valid presets: cpu"),
+    (["--policy", "vita", "--task", "PushT", "--set", "variant=big"], "valid values: mlp, grid"),
+])
+def test_unknown_names_are_refused_in_one_line_naming_the_valid_ones(args, valid, workdir, capsys):
+    assert main(["train", *args, "--quiet"]) == 2
+    assert valid in one_error_line(capsys)
+
+
+def test_unknown_task_is_refused_by_the_parser_in_one_line(capsys):
+    with pytest.raises(SystemExit) as exit_:
+        main(["demos", "--task", "PushX"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert exit_.value.code == 2 and len(err) == 1 and "valid tasks: " in err[0] and "ThreadNeedle" in err[0]
+
+
+def test_task_names_are_case_insensitive_and_canonical(pusht_store_path):
+    args = build_parser().parse_args(["train", "--policy", "vita", "--task", "threadneedle"])
+    assert args.task == "ThreadNeedle"
+    lower = plan_run("pusht", "vita", "state", "cpu", demos_path=pusht_store_path).spec
+    canonical = plan_run("PushT", "vita", "state", "cpu", demos_path=pusht_store_path).spec
+    assert lower.task == "PushT" and lower == canonical and lower.run_id == canonical.run_id
+
+
+def test_policies_show_lists_variants_presets_and_documented_fields(capsys):
+    assert main(["policies", "--show", "vita"]) == 0
+    out = capsys.readouterr().out
+    assert "chunks: 16 actions predicted, 8 executed" in out
+    assert "variants (--set variant=NAME): mlp (default), grid" in out
+    assert "cpu: latent_dim=128, flow_layers=2" in out
+    assert "    lr: float = 0.0001\n        Peak learning rate" in out
+    assert "ot_pairing: bool = True\n        Exact minibatch OT re-pairing (OT-CFM)" in out
+    assert "presets (--preset NAME):\n    cpu:" in "\n".join(show_policy("dp"))
+    assert main(["policies", "--show", "nope"]) == 2
+    assert "valid policies: act, dp, fm, vita" in one_error_line(capsys)
+
+
+def test_field_docs_inherit_unless_redefined():
+    docs = field_docs(ACTConfig)
+    assert docs["lr"].startswith("Peak learning rate")  # redefined without a docstring: the base's
+    assert docs["ema"] == "LeRobot's ACT keeps no EMA weights."  # redefined with one: its own
+    assert "presets" not in docs and "n_heads" not in docs  # class variables and undocumented fields
