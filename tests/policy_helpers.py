@@ -8,7 +8,7 @@ import torch
 
 from vita_bench.cli import main
 from vita_bench.pipeline import plan_run
-from vita_bench.policies.base import PolicySpec
+from vita_bench.policies.base import DEFAULT_HORIZON, PolicySpec
 from vita_bench.policies.runner import PolicyRunner, build_runner
 from vita_bench.training.checkpoint import Checkpoint
 
@@ -24,8 +24,8 @@ def count_params(*modules: torch.nn.Module) -> int:
 
 def state_batch(b: int = 16, s: int = 6, d: int = 2, seed: int = 0) -> dict[str, torch.Tensor]:
     g = torch.Generator().manual_seed(seed)
-    return {"state": torch.randn(b, s, generator=g), "action": torch.randn(b, 16, d, generator=g),
-            "action_is_pad": torch.zeros(b, 16, dtype=torch.bool)}
+    return {"state": torch.randn(b, s, generator=g), "action": torch.randn(b, DEFAULT_HORIZON, d, generator=g),
+            "action_is_pad": torch.zeros(b, DEFAULT_HORIZON, dtype=torch.bool)}
 
 
 def fit(policy, batch, steps: int, lr: float, optimizer=torch.optim.AdamW) -> tuple[list[float], dict]:
@@ -59,7 +59,7 @@ def same_actions(runner: PolicyRunner, restored: PolicyRunner, seed: int = 3) ->
     a = runner.predict_actions(obs)
     torch.manual_seed(seed)
     b = restored.predict_actions(obs)
-    return a.shape == (2, 8, 2) and bool((a == b).all())
+    return a.shape == (2, runner.spec.n_action_steps, 2) and bool((a == b).all())
 
 
 def cli_train_and_eval(policy: str, overrides: dict[str, str], store_path, tmp_path, monkeypatch) -> None:

@@ -6,8 +6,8 @@ from __future__ import annotations
 import argparse
 
 import pytest
-
 from cli_helpers import one_error_line
+
 from vita_bench import __version__
 from vita_bench.cli import HelpFormatter, build_parser, main, show_policy
 from vita_bench.envs import TASKS
@@ -62,11 +62,9 @@ def test_unknown_names_are_refused_in_one_line_naming_the_valid_ones(args, valid
     assert valid in one_error_line(capsys)
 
 
-def test_unknown_task_is_refused_by_the_parser_in_one_line(capsys):
-    with pytest.raises(SystemExit) as exit_:
-        main(["demos", "--task", "PushX"])
-    err = capsys.readouterr().err.strip().splitlines()
-    assert exit_.value.code == 2 and len(err) == 1 and "valid tasks: " in err[0] and "ThreadNeedle" in err[0]
+def test_unknown_task_is_refused_in_one_line(workdir, capsys):
+    assert main(["demos", "--task", "PushX"]) == 2
+    assert "valid tasks: " in (line := one_error_line(capsys)) and "ThreadNeedle" in line
 
 
 def test_task_names_are_case_insensitive_and_canonical(pusht_store_path):

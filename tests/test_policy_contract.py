@@ -11,8 +11,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-
 from policy_contract import OBS_MODES, REFERENCES, actions, build, loss, observations, round_trip
+
 from vita_bench.policies.registry import BUILTIN_DISTRIBUTION, discover
 
 ENTRIES = {name: entry for name, entry in discover().items() if entry.error is None}
@@ -40,7 +40,7 @@ def test_policy_contract(name, obs_mode, tmp_path, references):
     assert spec.horizon == type(policy).horizon and spec.n_action_steps == type(policy).n_action_steps
     encoder = policy.encoder_modules()
     assert encoder and all(any(m is sub for sub in policy.modules()) for m in encoder)
-    if obs_mode == "state":  # image mode (a ResNet-18 per step) leaves these to the runner's checks and test_<policy>.py
+    if obs_mode == "state":  # image mode (a ResNet-18 a step) leaves these to the runner and test_<policy>.py
         total.backward()
         assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in policy.parameters())
         with torch.no_grad():

@@ -78,13 +78,14 @@ seed_int = whole_number(0, 2**32 - 1)
 
 
 def task_name(text: str) -> str:
-    """``--task``: a registered task in any letter case, returned as its canonical name."""
+    """``--task``: a registered task in any letter case, as its canonical name (an unknown name is
+    passed on, and refused with the valid ones where it is used)."""
     from vita_bench.envs import get_task
 
     try:
         return get_task(text).name
-    except UsageError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
+    except UsageError:
+        return text
 
 
 def _task_names() -> str:
@@ -182,7 +183,7 @@ def show_policy(name: str) -> list[str]:
     defaults = config()
     variants = getattr(config, "variants", ())
     if variants:
-        lines.append(f"  variants (--set variant=NAME): "
+        lines.append("  variants (--set variant=NAME): "
                      + ", ".join(v + (" (default)" if v == defaults.variant else "") for v in variants))
     presets = getattr(config, "presets", {})
     lines.append("  presets (--preset NAME):" + ("" if presets else " none"))
