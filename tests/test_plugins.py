@@ -22,7 +22,8 @@ EXAMPLE = REPO / "docs" / "examples" / "vita-bench-mlp-policy"
 
 
 def cli(*args, env_path: Path, cwd: Path) -> subprocess.CompletedProcess:
-    env = {**os.environ, "PYTHONPATH": str(env_path)}
+    # the plugin's directory first, then whatever the tests run against (a checkout on PYTHONPATH)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(env_path), os.environ.get("PYTHONPATH")]))}
     return subprocess.run([sys.executable, "-m", "vita_bench.cli", *args], cwd=cwd, env=env,
                           capture_output=True, text=True, timeout=300)
 
