@@ -92,4 +92,4 @@ def test_field_docs_inherit_unless_redefined():
     docs = field_docs(ACTConfig)
     assert docs["lr"].startswith("Peak learning rate")  # redefined without a docstring: the base's
     assert docs["ema"] == "LeRobot's ACT keeps no EMA weights."  # redefined with one: its own
-    assert "presets" not in docs and "n_heads" not in docs  # class variables and undocumented fields
+    assert "presets" not in docs and "variants" not in docs  # class variables are no fields

@@ -35,6 +35,7 @@ class PolicyConfig:
     eps: float = 1e-8
     """Adam epsilon."""
     weight_decay: float = 1e-6
+    """Weight decay (decoupled with AdamW, an L2 term with Adam)."""
     warmup_steps: int = 500
     """Steps of linear learning-rate warm-up from 0."""
     grad_clip_norm: float = 1.0

@@ -22,18 +22,30 @@ class ACTConfig(PolicyConfig):
     """LeRobot's ACT keeps no EMA weights."""
     # transformer
     dim_model: int = 512
+    """Token width of the transformer."""
     n_heads: int = 8
+    """Attention heads."""
     dim_feedforward: int = 3200
+    """Hidden width of each transformer layer's feed-forward block."""
     activation: str = "relu"
+    """Feed-forward activation: ``relu``, ``gelu`` or ``glu``."""
     pre_norm: bool = False
+    """LayerNorm before (true) or after (false) each sublayer."""
     n_encoder_layers: int = 4
+    """Layers of the transformer encoder over the observation tokens."""
     n_decoder_layers: int = 1
+    """Layers of the action decoder (LeRobot's 1)."""
     dropout: float = 0.1
+    """Dropout in the transformer layers."""
     # CVAE
     use_vae: bool = True
+    """Train with the CVAE's action encoder (the latent is zero at inference)."""
     latent_dim: int = 32
+    """Width of the CVAE latent."""
     n_vae_encoder_layers: int = 4
+    """Layers of the CVAE's action encoder."""
     kl_weight: float = 10.0
+    """Weight of the KL term."""
 
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         "cpu": {

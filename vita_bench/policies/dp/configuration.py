@@ -18,20 +18,30 @@ class DPConfig(PolicyConfig):
     """LeRobot's default for DP (the paper does not state one)."""
     # U-Net (the paper: (512, 1024, 2048) or (256, 512, 1024); its 81.82 M implies the latter)
     down_dims: tuple[int, ...] = (256, 512, 1024)
+    """Channels per U-Net level; the horizon must divide by 2**(levels - 1)."""
     kernel_size: int = 5
+    """Conv1d kernel size of the U-Net."""
     n_groups: int = 8
+    """GroupNorm groups of the U-Net."""
     step_embed_dim: int = 128
+    """Width of the diffusion-step embedding."""
     # DDPM
     num_train_timesteps: int = 100
+    """DDPM steps of the training noise schedule."""
     beta_schedule: str = "squaredcos_cap_v2"
+    """``linear``, ``scaled_linear`` or ``squaredcos_cap_v2`` (diffusers' DDPMScheduler)."""
     beta_start: float = 1e-4
     beta_end: float = 2e-2
     """Listed by the paper; ignored by the squaredcos_cap_v2 schedule."""
     prediction_type: str = "epsilon"
+    """What the U-Net predicts: the noise (``epsilon``) or the clean chunk (``sample``)."""
     clip_sample: bool = True
+    """Clip each denoised estimate to ``[-clip_sample_range, clip_sample_range]``."""
     clip_sample_range: float = 1.0
     num_inference_steps: int = 10
+    """Denoising steps at inference (at most ``num_train_timesteps``)."""
     mask_loss_for_padding: bool = False
+    """Leave the padded steps past an episode's end out of the loss."""
 
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         "cpu": {

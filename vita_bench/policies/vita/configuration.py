@@ -19,8 +19,11 @@ class VITAConfig(PolicyConfig):
     latent_dim: int = 512
     """Shared by the vision head, the action autoencoder and the flow net."""
     flow_layers: int = 4
+    """Blocks of the velocity net (MLP blocks, or transformer blocks in the grid variant)."""
     flow_mlp_ratio: float = 4.0
+    """Hidden width of each flow block's MLP, as a multiple of ``latent_dim``."""
     time_sinusoid_dim: int = 256
+    """Sinusoid width of the flow-time embedding."""
     flow_heads: int = 8
     """Attention heads of the grid variant's transformer flow net (RoPE and QK-norm inside)."""
     flow_dropout: float = 0.0
@@ -28,21 +31,31 @@ class VITAConfig(PolicyConfig):
     encoder_layers: int = 4
     """Strided Conv1d layers of the action encoder; the horizon must divide by 2**encoder_layers."""
     decoder_blocks: int = 4
+    """MLP blocks of the action decoder (MLP variant)."""
     euler_steps: int = 6
+    """Euler steps of the flow solver, at inference and in the FLC / FLD training terms."""
     ot_pairing: bool = True
     """Exact minibatch OT re-pairing (OT-CFM); off gives independent CFM."""
     sigma: float = 0.0
+    """Gaussian noise added to the straight path x_t (0: none, the paper's)."""
     fm_weight: float = 1.0
+    """Weight of the flow-matching loss (velocity MSE)."""
     ae_weight: float = 0.5
+    """Weight of the action autoencoder's L1 reconstruction."""
     fld_weight: float = 0.5
+    """Weight of FLD: L1 between the decoded solved latent and the actions."""
     flc_weight: float = 1.0
+    """Weight of FLC: MSE between the solved latent and z1."""
     enc_contrastive_weight: float = 1e-4
     """InfoNCE(z0, z1); the paper's 1e-4 (the reference code's main branch uses 0)."""
     flow_contrastive_weight: float = 0.0
+    """InfoNCE(z0, solved latent) weight."""
     contrastive_temperature: float = 0.07
+    """Temperature of the InfoNCE terms."""
     variational: bool = False
     """Action VAE ablation: the encoder predicts (mu, log var); KL weighted by ``kl_weight``."""
     kl_weight: float = 1e-6
+    """Weight of the KL term (``variational`` only)."""
 
     variants: ClassVar[tuple[str, ...]] = VARIANTS
     presets: ClassVar[dict[str, dict[str, Any]]] = {
