@@ -165,7 +165,11 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
         ckpt = Checkpoint.load(last_path)
         check_resumable(ckpt, spec, config_dict, fingerprint, stats, run_dir)
         runner.load_state_dict(ckpt.model)
-        optimizer.load_state_dict(ckpt.optimizer)
+        try:
+            optimizer.load_state_dict(ckpt.optimizer)
+        except (ValueError, KeyError, TypeError) as exc:  # e.g. parameter groups of an older vita-bench
+            raise UsageError(f"{last_path}: its optimizer state does not fit this policy's parameter groups "
+                             f"({exc}); train the run afresh in another --run-dir") from exc
         scheduler.load_state_dict(ckpt.scheduler)
         if ema is not None and ckpt.ema:
             ema.load_state_dict(ckpt.ema)
