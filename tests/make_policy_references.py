@@ -18,12 +18,12 @@ sys.path.insert(0, str(Path(__file__).parent))
 
 from policy_contract import OBS_MODES, REFERENCES, reference_outputs  # noqa: E402
 
-from vita_bench.policies.registry import BUILTIN_DISTRIBUTION, discover  # noqa: E402
+from vita_bench.policies.registry import discover  # noqa: E402
 
 
 def main() -> None:
     torch.set_num_threads(1)
-    builtins = [n for n, e in discover().items() if e.error is None and e.distribution == BUILTIN_DISTRIBUTION]
+    builtins = [n for n, e in discover().items() if e.error is None and e.builtin]
     outputs = {}
     for name in builtins:
         for obs_mode in OBS_MODES:

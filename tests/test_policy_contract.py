@@ -13,7 +13,7 @@ import pytest
 import torch
 from policy_contract import OBS_MODES, REFERENCES, actions, build, loss, observations, round_trip
 
-from vita_bench.policies.registry import BUILTIN_DISTRIBUTION, discover
+from vita_bench.policies.registry import discover
 
 ENTRIES = {name: entry for name, entry in discover().items() if entry.error is None}
 CASES = [(name, obs_mode) for name in ENTRIES for obs_mode in OBS_MODES]
@@ -52,7 +52,7 @@ def test_policy_contract(name, obs_mode, tmp_path, references):
     assert np.array_equal(actions(restored), acted)
 
     if not all(key in references for key in fresh):
-        assert ENTRIES[name].distribution != BUILTIN_DISTRIBUTION, (
+        assert not ENTRIES[name].builtin, (
             f"no reference outputs for the built-in {name!r}: run tests/make_policy_references.py")
         return  # a plugin: the contract holds, there is nothing saved to compare with
     for key, value in fresh.items():

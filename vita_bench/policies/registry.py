@@ -37,6 +37,11 @@ class PolicyEntry:
     policy_class: type[Policy] | None = None
     error: str | None = None
 
+    @property
+    def builtin(self) -> bool:
+        """Declared by vita-bench itself (``vita``, ``fm``, ``dp``, ``act``)."""
+        return _normalized(self.distribution) == BUILTIN_DISTRIBUTION
+
 
 def _check_policy_class(obj, name: str) -> type[Policy]:
     if not (isinstance(obj, type) and issubclass(obj, Policy)):
