@@ -14,6 +14,9 @@ from vita_bench.envs import TASKS
 from vita_bench.pipeline import plan_run
 from vita_bench.policies.act.configuration import ACTConfig
 from vita_bench.policies.config import field_docs
+from vita_bench.policies.registry import discover
+
+VALID_POLICIES = "valid policies: " + ", ".join(n for n, e in discover().items() if e.error is None)
 
 
 def subparsers(parser: argparse.ArgumentParser) -> dict[str, argparse.ArgumentParser]:
@@ -53,7 +56,7 @@ def test_help_lists_valid_tasks_policies_presets_and_variants():
 
 
 @pytest.mark.parametrize("args, valid", [
-    (["--policy", "nope", "--task", "PushT"], "valid policies: act, dp, fm, vita"),
+    (["--policy", "nope", "--task", "PushT"], VALID_POLICIES),
     (["--policy", "vita", "--task", "PushT", "--preset", "fast"], "valid presets: cpu"),
     (["--policy", "vita", "--task", "PushT", "--set", "variant=big"], "valid values: mlp, grid"),
 ])
@@ -85,7 +88,7 @@ def test_policies_show_lists_variants_presets_and_documented_fields(capsys):
     assert "ot_pairing: bool = True\n        Exact minibatch OT re-pairing (OT-CFM)" in out
     assert "presets (--preset NAME):\n    cpu:" in "\n".join(show_policy("dp"))
     assert main(["policies", "--show", "nope"]) == 2
-    assert "valid policies: act, dp, fm, vita" in one_error_line(capsys)
+    assert VALID_POLICIES in one_error_line(capsys)
 
 
 def test_field_docs_inherit_unless_redefined():

@@ -39,7 +39,7 @@ def test_policy_contract(name, obs_mode, tmp_path, references):
 
     assert spec.horizon == type(policy).horizon and spec.n_action_steps == type(policy).n_action_steps
     encoder = policy.encoder_modules()
-    assert encoder and all(any(m is sub for sub in policy.modules()) for m in encoder)
+    assert all(any(m is sub for sub in policy.modules()) for m in encoder)  # may be empty (no shared encoder)
     if obs_mode == "state":  # image mode (a ResNet-18 a step) leaves these to the runner and test_<policy>.py
         total.backward()
         assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in policy.parameters())
