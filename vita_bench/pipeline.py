@@ -94,7 +94,7 @@ def plan_run(
     else:
         demos = DemoSpec(episodes=demo_episodes or task_spec.paper_demos, seed=demo_seed, images=images)
     spec = RunSpec(
-        task=task, policy=policy, variant=str(getattr(config, "variant", "default")), obs_mode=obs_mode,
+        task=task_spec.name, policy=policy, variant=str(getattr(config, "variant", "default")), obs_mode=obs_mode,
         preset=preset, overrides=canonical_overrides(config_class, preset, config), seed=seed,
         steps=steps or task_spec.default_train_steps, batch_size=batch_size, demos=demos,
     )
@@ -113,6 +113,7 @@ def make_demos(task: str, demos: DemoSpec, data_root: str | Path, execution: Exe
     from vita_bench.datasets.demos import generate_demos
     from vita_bench.fileio import check_writable
 
+    task = get_task(task).name  # the store's path and attributes use the canonical spelling
     path = check_writable(path or demo_store_path(data_root, task, demos))
     store, report = generate_demos(task, demos.episodes, seed=demos.seed, with_images=demos.images,
                                    progress=execution.progress, workers=execution.demo_workers)
@@ -177,6 +178,7 @@ def periodic_evaluator(spec: RunSpec, options: TrainOptions, execution: Executio
     """The periodic evaluation a training run calls: (success rate, episodes) of a runner."""
 
     def evaluate_runner(runner) -> tuple[float, int]:
+        runner.eval()  # without EMA this is the training model itself (the trainer sets train() again)
         result = run_episodes(runner.predict_actions, spec.task, spec.obs_mode, options.eval_episodes,
                               options.eval_seed, num_envs=execution.envs, vectorization=execution.vectorization,
                               progress=False, batch_inference=execution.batch_inference)
