@@ -109,10 +109,13 @@ def loss(runner: PolicyRunner, seed: int = 2) -> tuple[torch.Tensor, dict[str, f
 
 
 def outputs(runner: PolicyRunner, name: str) -> dict[str, np.ndarray]:
-    """What the references hold, from a fresh :func:`build`: its actions, then its loss."""
+    """What the references hold, from a fresh :func:`build`: its actions, then its loss (for a policy
+    that learns from demos)."""
     obs_mode = runner.spec.obs_mode
-    return {f"{name}-{obs_mode}-actions": actions(runner),
-            f"{name}-{obs_mode}-loss": np.float64(loss(runner)[0].detach())}
+    out = {f"{name}-{obs_mode}-actions": actions(runner)}
+    if type(runner.policy).learns_from_demos:
+        out[f"{name}-{obs_mode}-loss"] = np.float64(loss(runner)[0].detach())
+    return out
 
 
 def reference_outputs(name: str, obs_mode: str) -> dict[str, np.ndarray]:

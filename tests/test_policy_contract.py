@@ -33,14 +33,17 @@ def test_policy_contract(name, obs_mode, tmp_path, references):
     policy, spec = runner.policy, runner.spec
     acted = actions(runner)  # first, as the references were made: build, act, loss
     assert acted.shape == (2, spec.n_action_steps, spec.action_dim) and np.isfinite(acted).all()
-    total, terms = loss(runner)
-    assert total.dim() == 0 and torch.isfinite(total) and all(isinstance(v, float) for v in terms.values())
-    fresh = {f"{name}-{obs_mode}-actions": acted, f"{name}-{obs_mode}-loss": float(total.detach())}
+    fresh = {f"{name}-{obs_mode}-actions": acted}
+    learns = type(policy).learns_from_demos
+    if learns:
+        total, terms = loss(runner)
+        assert total.dim() == 0 and torch.isfinite(total) and all(isinstance(v, float) for v in terms.values())
+        fresh[f"{name}-{obs_mode}-loss"] = float(total.detach())
 
     assert spec.horizon == type(policy).horizon and spec.n_action_steps == type(policy).n_action_steps
     encoder = policy.encoder_modules()
     assert all(any(m is sub for sub in policy.modules()) for m in encoder)  # may be empty (no shared encoder)
-    if obs_mode == "state":  # image mode (a ResNet-18 a step) leaves these to the runner and test_<policy>.py
+    if learns and obs_mode == "state":  # image mode (a ResNet-18 a step) leaves these to the runner and test_<policy>.py
         total.backward()
         assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in policy.parameters())
         with torch.no_grad():

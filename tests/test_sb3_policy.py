@@ -11,7 +11,7 @@ from sb3_helpers import tiny_model
 from vita_bench.cli import main
 from vita_bench.datasets.observation import policy_observation
 from vita_bench.envs import make_env
-from vita_bench.policies.sb3.importing import import_sb3_model
+from vita_bench.rl.sb3.importing import import_sb3_model
 from vita_bench.wrappers import make_sb3_env
 
 QUICK_EVAL = ["--episodes", "1", "--envs", "1", "--vectorization", "sync", "--quiet"]

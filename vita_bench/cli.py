@@ -9,7 +9,7 @@ import sys
 import textwrap
 from pathlib import Path
 
-from vita_bench import __version__
+from vita_bench.version import __version__
 from vita_bench.argtypes import whole_number
 from vita_bench.errors import PluginError, UsageError
 
@@ -599,7 +599,7 @@ def build_parser() -> argparse.ArgumentParser:
     from vita_bench.rl import RL_ALGOS
 
     p.add_argument("--algo", required=True, choices=RL_ALGOS, help="SB3 algorithm")
-    p.add_argument("--task", required=True, help="a task name from `vita-bench tasks`")
+    p.add_argument("--task", required=True, type=task_name, metavar="TASK", help="a task name from `vita-bench tasks`")
     p.add_argument("--obs", choices=["state", "image"], default="state",
                    help="observation mode: state (default) or image (agent_pos + the task's camera)")
     p.add_argument("--seed", type=seed_int, default=0, help="training seed (default 0)")
@@ -668,7 +668,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("import", help="a dataset in another format -> episode store (for --demos-path)")
     p.add_argument("format", choices=IMPORT_FORMATS, help=FORMAT_HELP)
     p.add_argument("file", metavar="SOURCE", help="the file (robomimic) or directory (lerobot)")
-    p.add_argument("--task", required=True, help="the task the demos are of (robomimic: Can or Square)")
+    p.add_argument("--task", required=True, type=task_name, metavar="TASK",
+                   help="the task the demos are of (robomimic: Can or Square)")
     p.add_argument("--out", default=None, help="store path (default DATA/TASK/<format>-<file name>.zarr)")
     p.add_argument("--data", default=DEFAULT_DATA, help="root of the demo stores (default ./data)")
     p.add_argument("--no-images", action="store_true", help="leave the camera images out")

@@ -78,7 +78,7 @@ def plan_run(
     task_spec = get_task(task)
     check_obs_mode(obs_mode)
     policy_class = load_policy_class(policy)
-    if hasattr(policy_class, "import_checkpoint"):
+    if not policy_class.learns_from_demos:
         raise UsageError(f"policy {policy!r} is not trained on demos: evaluate a model file with "
                          f"`vita-bench eval --policy {policy} --checkpoint FILE --task TASK`"
                          + (" or train one with `vita-bench rl`" if policy == "sb3" else ""))
@@ -124,7 +124,7 @@ def make_demos(task: str, demos: DemoSpec, data_root: str | Path, execution: Exe
 def demo_videos(store_path: str | Path, request) -> list[Path]:
     """Videos of a scripted store's expert attempts (a VideoRequest picks them), written atomically to
     ``<store>_videos/``; returns the kept files."""
-    from vita_bench.datasets.demos import expert_videos
+    from vita_bench.evaluation.video import expert_videos
     from vita_bench.evaluation.video import EpisodeVideos
     from vita_bench.fileio import atomic_write_dir
 

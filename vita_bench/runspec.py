@@ -64,7 +64,7 @@ class RLSpec:
     hyperparameters: str = ""
     """Hash of the training hyperparameters (``vita-bench rl``: the YAML entry after ``--set``)."""
     reward: str = "env"
-    """The reward trained on: ``env`` (the task's own) or ``dense`` (:mod:`vita_bench.rl.rewards`)."""
+    """The reward trained on: ``env`` (the task's own) or ``dense`` (:mod:`vita_bench.envs.dense_rewards`)."""
 
     def __post_init__(self) -> None:
         if self.source not in ("trained", "imported"):

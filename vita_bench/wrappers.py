@@ -103,10 +103,10 @@ def make_sb3_env(task: str, obs: str = "state", image_size: tuple[int, int] | No
     policies see in image mode). ``image_size`` defaults to the task's; the evaluator renders the
     task's default size, so a model meant for ``vita-bench eval`` keeps it. Actions are in [-1, 1]
     unless ``rescale_actions=False``. ``reward``: ``env`` (the task's own) or ``dense`` (a shaping for
-    the tasks whose own reward is sparse, :mod:`vita_bench.rl.rewards`). Other keyword arguments go
+    the tasks whose own reward is sparse, :mod:`vita_bench.envs.dense_rewards`). Other keyword arguments go
     to the environment.
     """
-    from vita_bench.rl.rewards import shape_reward
+    from vita_bench.envs.dense_rewards import shape_reward
 
     spec = get_task(task)
     check_obs_mode(obs)

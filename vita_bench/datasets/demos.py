@@ -201,23 +201,3 @@ def expert_trial(task: str, episodes: int, seed: int = 0, with_images: bool = Fa
         "failed_seeds": failed,
     }
 
-
-def expert_videos(task: str, seeds: Iterable[int], videos) -> list[Path]:
-    """Videos of the expert on ``seeds`` (attempt ``k`` is episode ``k``), recorded by ``videos``
-    (an :class:`~vita_bench.evaluation.video.EpisodeVideos`). Each episode is a function of its seed,
-    so these are the episodes the store was made of."""
-    from vita_bench.evaluation.video import make_video_env
-
-    env = make_video_env(task, render_pixels=False)
-    env.recording = True
-    expert = make_expert(task, env)
-    try:
-        for k, seed in enumerate(seeds):
-            if videos.wants(k):
-                videos.start(k, seed)
-                episode, success = record_episode(env, expert, seed, None,
-                                                  on_frame=lambda: videos.add(k, env.video_frame()))
-                videos.end(k, success, len(episode["action"]))
-    finally:
-        env.close()
-    return videos.finish()

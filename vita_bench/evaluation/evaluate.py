@@ -14,7 +14,7 @@ import gymnasium
 import numpy as np
 import torch
 
-from vita_bench import __version__
+from vita_bench.version import __version__
 from vita_bench.envs import get_task
 from vita_bench.errors import PluginError
 from vita_bench.evaluation.efficiency import (

@@ -16,6 +16,7 @@ from __future__ import annotations
 import functools
 import os
 import tempfile
+from collections.abc import Iterable
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
@@ -23,7 +24,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-from vita_bench.envs import get_task, make_env
+from vita_bench.envs import get_task, make_env, make_expert
 from vita_bench.errors import UsageError
 from vita_bench.fileio import current_umask
 
@@ -257,3 +258,24 @@ class EpisodeVideos:
         for i in slots:
             if self.recording(slot_episode[i]):
                 self.add(slot_episode[i], frames[i])
+
+
+def expert_videos(task: str, seeds: Iterable[int], videos) -> list[Path]:
+    """Videos of the expert on ``seeds`` (attempt ``k`` is episode ``k``), recorded by ``videos``
+    (an :class:`EpisodeVideos`). Each episode is a function of its seed,
+    so these are the episodes the store was made of."""
+    from vita_bench.datasets.demos import record_episode
+
+    env = make_video_env(task, render_pixels=False)
+    env.recording = True
+    expert = make_expert(task, env)
+    try:
+        for k, seed in enumerate(seeds):
+            if videos.wants(k):
+                videos.start(k, seed)
+                episode, success = record_episode(env, expert, seed, None,
+                                                  on_frame=lambda: videos.add(k, env.video_frame()))
+                videos.end(k, success, len(episode["action"]))
+    finally:
+        env.close()
+    return videos.finish()

@@ -82,6 +82,9 @@ class Policy(nn.Module, ABC):
     puts it in the spec (a one-step policy, such as an RL actor, sets 1 and 1)."""
     n_action_steps: ClassVar[int] = DEFAULT_ACTION_STEPS
     """Actions of each chunk executed before the next prediction."""
+    learns_from_demos: ClassVar[bool] = True
+    """False for a policy trained elsewhere (an SB3 agent imported from its file): ``train`` refuses
+    it and never calls its :meth:`compute_loss`."""
 
     observer: nn.Module | None
     """The shared observation encoder, observation dict -> features; ``None`` until set."""

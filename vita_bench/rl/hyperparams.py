@@ -2,7 +2,7 @@
 
 The rl-baselines3-zoo convention: an entry holds ``n_envs``, ``n_timesteps``, ``policy_kwargs``
 and ``normalize`` (``true``, ``false`` or VecNormalize's keyword arguments), vita-bench's ``reward``
-(:mod:`vita_bench.rl.rewards`), and every other key is an argument of the SB3 algorithm.
+(:mod:`vita_bench.envs.dense_rewards`), and every other key is an argument of the SB3 algorithm.
 ``--set KEY=VALUE`` overrides a key (the value is read as YAML: ``--set gamma=0.98``,
 ``--set "policy_kwargs={net_arch: [64, 64]}"``).
 """
@@ -17,9 +17,9 @@ from typing import Any
 import yaml
 
 from vita_bench.errors import UsageError
-from vita_bench.policies.sb3.modeling import ACTIVATION_MODULES, algorithm_class
+from vita_bench.rl.sb3.modeling import ACTIVATION_MODULES, algorithm_class
 from vita_bench.rl import RL_ALGOS
-from vita_bench.rl.rewards import REWARDS
+from vita_bench.envs.dense_rewards import REWARDS
 from vita_bench.runspec import short_hash
 
 META_KEYS = ("n_envs", "n_timesteps", "policy_kwargs", "normalize", "reward")

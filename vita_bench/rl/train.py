@@ -24,9 +24,9 @@ from vita_bench.envs import get_task
 from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write
 from vita_bench.policies.config import canonical_overrides
-from vita_bench.policies.sb3.configuration import SB3Config
-from vita_bench.policies.sb3.importing import VECNORMALIZE_FILE, import_sb3_model
-from vita_bench.policies.sb3.modeling import algorithm_class
+from vita_bench.rl.sb3.configuration import SB3Config
+from vita_bench.rl.sb3.importing import VECNORMALIZE_FILE, import_sb3_model
+from vita_bench.rl.sb3.modeling import algorithm_class
 from vita_bench.progress import progress_bar
 from vita_bench.rl.hyperparams import Hyperparameters, resolve
 from vita_bench.runspec import RLSpec, RunSpec

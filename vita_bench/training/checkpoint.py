@@ -15,7 +15,7 @@ from typing import Any
 
 import torch
 
-from vita_bench import __version__
+from vita_bench.version import __version__
 from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write
 from vita_bench.policies.registry import load_policy_class

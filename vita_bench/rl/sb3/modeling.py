@@ -4,7 +4,7 @@ It holds the acting part of an SB3 policy network (features extractor, latent ne
 acts one step at a time (``horizon = n_action_steps = 1``). SB3 acts in [-1, 1] on observations it
 normalized with VecNormalize; the runner's ``min_max`` normalizer reproduces both: state statistics
 are VecNormalize's mean and standard deviation (identity without it) and action bounds are the
-task's (see :mod:`vita_bench.policies.sb3.importing`). Actions are the deterministic ones (the
+task's (see :mod:`vita_bench.rl.sb3.importing`). Actions are the deterministic ones (the
 Gaussian mean; SAC's squashed mean), as SB3's ``predict(deterministic=True)`` gives.
 """
 
@@ -20,7 +20,7 @@ from torch import nn
 from vita_bench.envs import get_task
 from vita_bench.errors import UsageError
 from vita_bench.policies.base import Policy, PolicySpec
-from vita_bench.policies.sb3.configuration import SB3Config
+from vita_bench.rl.sb3.configuration import SB3Config
 from vita_bench.wrappers import image_keys
 
 ACTIVATION_MODULES = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU, "leaky_relu": nn.LeakyReLU,
@@ -77,6 +77,7 @@ class SB3Policy(Policy):
 
     name = "sb3"
     config_class = SB3Config
+    learns_from_demos = False
     normalization = "min_max"
     horizon = 1
     n_action_steps = 1
@@ -131,7 +132,7 @@ class SB3Policy(Policy):
         ``--set algo=...`` names the algorithm (the rest of the config is read from the file);
         ``statistics``: a VecNormalize file (default ``vecnormalize.pkl`` beside the model).
         """
-        from vita_bench.policies.sb3.importing import import_sb3_model
+        from vita_bench.rl.sb3.importing import import_sb3_model
 
         unknown = sorted(set(overrides) - {"algo"})
         if unknown:

@@ -22,8 +22,8 @@ from vita_bench.envs import get_task
 from vita_bench.errors import UsageError
 from vita_bench.policies.config import canonical_overrides
 from vita_bench.policies.runner import PolicyRunner, make_policy_spec
-from vita_bench.policies.sb3.configuration import SB3Config
-from vita_bench.policies.sb3.modeling import ACTIVATION_MODULES, SB3Policy, algorithm_class, observation_space
+from vita_bench.rl.sb3.configuration import SB3Config
+from vita_bench.rl.sb3.modeling import ACTIVATION_MODULES, SB3Policy, algorithm_class, observation_space
 from vita_bench.runspec import RLSpec, RunSpec
 from vita_bench.training.checkpoint import Checkpoint
 
