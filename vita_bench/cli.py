@@ -9,6 +9,7 @@ from pathlib import Path
 
 from vita_bench.argtypes import whole_number
 from vita_bench.errors import PluginError, UsageError
+from vita_bench.runspec import PRECISIONS
 
 DEFAULT_DATA = "data"
 DEFAULT_RUNS = "runs"
@@ -147,11 +148,13 @@ def _checkpoint_to_evaluate(args, protocol, execution) -> Path:
 def cmd_eval(args) -> int:
     from vita_bench import pipeline
     from vita_bench.leaderboard.results import episodes_path
+    from vita_bench.policies.precision import check_precision
     from vita_bench.runspec import EvalProtocol
 
     kind = "file" if args.checkpoint else ("best" if args.best else "last")
-    protocol = EvalProtocol(episodes=args.episodes, eval_seed=args.eval_seed, checkpoint=kind)
+    protocol = EvalProtocol(episodes=args.episodes, eval_seed=args.eval_seed, checkpoint=kind, precision=args.precision)
     execution = _execution(args)
+    check_precision(args.precision, execution.device)  # before any training or rollout
     pipeline.check_results(args.results)  # refuse before the work if the store can't take the row
     checkpoint = _checkpoint_to_evaluate(args, protocol, execution)
     result = pipeline.evaluate(checkpoint, protocol, execution)
@@ -262,6 +265,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--eval-every", type=nonnegative_int, default=0,
                    help="periodic evaluation if eval has to train (default 0: off)")
     p.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default {DEFAULT_RESULTS})")
+    p.add_argument("--precision", choices=PRECISIONS, default="fp32",
+                   help="inference precision of rollouts and latency: fp32 (default), bf16 (CUDA or a CPU with "
+                        "native bf16) or int8 (dynamic int8 Linear layers, CPU); part of the protocol")
     p.set_defaults(func=cmd_eval)
 
     p = sub.add_parser("bench", help="efficiency table: parameters, latency, peak memory (Table 1)")

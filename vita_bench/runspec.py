@@ -20,7 +20,8 @@ from typing import Any
 from vita_bench.errors import UsageError
 
 CHECKPOINT_KINDS = ("last", "best", "file")
-PRECISIONS = ("fp32",)
+PRECISIONS = ("fp32", "bf16", "int8")
+"""Inference precisions (see :mod:`vita_bench.policies.precision`); part of the protocol."""
 
 
 def short_hash(value: Any, length: int = 10) -> str:

@@ -1,16 +1,25 @@
 """``vita-bench bench``: the paper's efficiency table (Table 1 and its training-cost companion).
 
 Every variant is built with the paper's sizes for the task's dimensions and measured in one run on
-one device: parameters (total and conditioning-only), latency per chunk at batch size 1 (whole
-policy and head without the shared observation encoder), peak inference and training-step memory
-of the head (the shared encoder excluded, as the paper does) and training time per step.
+one device, at each asked precision: parameters (total and conditioning-only), latency per chunk at
+batch size 1 (whole policy and head without the shared observation encoder), peak inference memory
+of the head (the shared encoder excluded, as the paper does), the head's roofline, and in fp32 the
+training-step memory and time.
 
-On the CPU the batch-1 latencies are measured with one intra-op thread (see
-:mod:`vita_bench.evaluation.efficiency`); training steps keep the default thread count.
+Roofline of the head: ``head_mib_read`` is the weight bytes one chunk reads (every operator's
+weight inputs, so a flow net's weights count once per Euler step; see
+:func:`~vita_bench.evaluation.efficiency.weight_bytes_read`), ``bandwidth_gbs`` the device's
+measured copy bandwidth (:func:`~vita_bench.evaluation.efficiency.copy_bandwidth`),
+``roofline_ms`` their quotient (the least time a chunk can take if reading the weights once from
+memory is the limit) and ``roofline_x`` the measured head latency over it.
+
+On the CPU the batch-1 latencies and the bandwidth are measured with one intra-op thread (see
+:mod:`vita_bench.evaluation.efficiency`); training steps use :func:`vita_bench.threads.compute_threads`.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -20,10 +29,10 @@ import torch
 from vita_bench.argtypes import image_size, whole_number
 from vita_bench.errors import UsageError
 from vita_bench.evaluation.efficiency import (
+    copy_bandwidth,
     count_parameters,
     device_name,
-    latency_threads,
-    measure_latency,
+    measure_efficiency,
     peak_memory_bytes,
     resident_bytes,
 )
@@ -31,7 +40,11 @@ from vita_bench.fileio import atomic_write, check_writable
 from vita_bench.leaderboard.results import write_table
 from vita_bench.policies.base import PolicySpec
 from vita_bench.policies.config import build_config
-from vita_bench.policies.registry import load_policy_class
+from vita_bench.policies.precision import DTYPES, check_precision, convert_policy
+from vita_bench.policies.registry import discover, load_policy_class
+from vita_bench.progress import progress_bar
+from vita_bench.runspec import PRECISIONS
+from vita_bench.threads import compute_threads
 
 
 @dataclass(frozen=True)
@@ -56,6 +69,19 @@ VARIANTS = (
     Variant("FM transformer+cross-attn", "fm", (("variant", "cross"),), "grid", 29.06, 0.5102, 529.16),
     Variant("ACT", "act", (), "tokens"),
 )
+LATENCY_SECONDS = 3.0
+"""Time budget of one latency figure: keeps the default bench to a few minutes on a small CPU."""
+
+
+def precision_list(text: str) -> tuple[str, ...]:
+    """``--precision`` of the bench: one precision or a comma-separated list."""
+    import argparse
+
+    values = tuple(dict.fromkeys(v.strip() for v in text.split(",") if v.strip()))
+    bad = [v for v in values if v not in PRECISIONS]
+    if bad or not values:
+        raise argparse.ArgumentTypeError(f"expected precisions from {', '.join(PRECISIONS)} (comma-separated), got {text!r}")
+    return values
 
 
 def add_arguments(p) -> None:
@@ -64,10 +90,17 @@ def add_arguments(p) -> None:
     p.add_argument("--action-dim", type=positive, default=21, help="without --task (default 21, AV-ALOHA)")
     p.add_argument("--state-dim", type=positive, default=21, help="without --task (default 21)")
     p.add_argument("--image-size", type=image_size, default="240x320", help="HxW of the one camera without --task")
-    p.add_argument("--policies", default="all", help="comma-separated policy names to include (default all)")
+    p.add_argument("--policies", default="all",
+                   help="comma-separated policy names: built-ins give their Table 1 variants, any other registered "
+                        "policy (plugins too) is built with its default config (default all built-in variants)")
     p.add_argument("--device", default="auto")
-    p.add_argument("--calls", type=positive, default=100, help="timed calls per latency figure (default 100)")
-    p.add_argument("--train-steps", type=positive, default=5, help="timed training steps (default 5)")
+    p.add_argument("--precision", type=precision_list, default=("fp32",),
+                   help="fp32, bf16, int8 or a comma-separated list: one row per variant and precision (default fp32)")
+    p.add_argument("--compile", action="store_true",
+                   help="also measure each head under torch.compile (reduce-overhead mode on CUDA)")
+    p.add_argument("--calls", type=positive, default=50,
+                   help=f"timed calls per latency figure, at most {LATENCY_SECONDS:g} s of them (default 50)")
+    p.add_argument("--train-steps", type=positive, default=2, help="timed fp32 training steps (default 2)")
     p.add_argument("--batch-size", type=positive, default=128, help="training batch size (default 128)")
     p.add_argument("--out", default=None, help="write the table as CSV")
     p.add_argument("--plot", default=None, help="write a latency / memory bar chart PNG")
@@ -89,42 +122,59 @@ def bench_spec(args) -> PolicySpec:
     return PolicySpec("bench", "image", args.action_dim, args.state_dim, image_shape=(3, h, w), crop_shape=crop)
 
 
-def random_batch(spec: PolicySpec, batch_size: int, device: torch.device, with_actions: bool) -> dict:
+def random_batch(spec: PolicySpec, batch_size: int, device: torch.device, with_actions: bool,
+                 dtype: torch.dtype = torch.float32) -> dict:
     g = torch.Generator().manual_seed(0)
-    batch = {"state": torch.randn(batch_size, spec.state_dim, generator=g),
-             "image": torch.rand(batch_size, *spec.image_shape, generator=g)}
+    batch = {"state": torch.randn(batch_size, spec.state_dim, generator=g).to(dtype),
+             "image": torch.rand(batch_size, *spec.image_shape, generator=g).to(dtype)}
     if with_actions:
         batch["action"] = torch.randn(batch_size, spec.horizon, spec.action_dim, generator=g)
         batch["action_is_pad"] = torch.zeros(batch_size, spec.horizon, dtype=torch.bool)
     return {k: v.to(device) for k, v in batch.items()}
 
 
-def measure_variant(variant: Variant, spec: PolicySpec, device: torch.device, calls: int, train_steps: int,
-                    batch_size: int) -> dict:
+def build_variant(variant: Variant, spec: PolicySpec, device: torch.device):
     policy_class = load_policy_class(variant.policy)
     config = build_config(policy_class.config_class, None, dict(variant.overrides))
-    policy = policy_class(config, spec).to(device)
-    total = count_parameters(policy)
-    encoder = count_parameters(policy.encoder_modules())
-    row = {"variant": variant.label, "policy": variant.policy, "features": variant.features,
-           "params_m": total / 1e6, "head_params_m": (total - encoder) / 1e6,
-           "cond_params_m": count_parameters(policy.conditioning_modules()) / 1e6}
+    spec = dataclasses.replace(spec, horizon=policy_class.horizon, n_action_steps=policy_class.n_action_steps)
+    return policy_class(config, spec).to(device)
 
-    policy.eval()
-    obs = random_batch(spec, 1, device, with_actions=False)
-    with torch.no_grad(), latency_threads(device) as threads:
-        features = policy.encode_observation(obs)
-        whole = measure_latency(lambda: policy.predict_chunk(obs), device, 10, calls)
-        head = measure_latency(lambda: policy.predict_from_features(features), device, 10, calls)
-        row.update(latency_threads=threads, latency_ms=whole.median_ms, latency_p90_ms=whole.p90_ms,
-                   head_latency_ms=head.median_ms, head_latency_p90_ms=head.p90_ms,
-                   infer_act_mib=peak_memory_bytes(lambda: policy.predict_from_features(features), device) / 2**20)
+
+def compiled_head(policy, device: torch.device):
+    """``policy.predict_from_features`` under torch.compile (CUDA graphs on CUDA), set on the instance."""
+    mode = "reduce-overhead" if device.type == "cuda" else None
+    policy.predict_from_features = torch.compile(policy.predict_from_features, mode=mode, dynamic=False)
+    return policy
+
+
+def measure_inference(variant: Variant, spec: PolicySpec, device: torch.device, precision: str, compiled: bool,
+                      calls: int) -> dict:
+    """One row's inference figures: parameters, latency, memory and the head's roofline."""
+    policy = convert_policy(build_variant(variant, spec, device), precision, device, allow_emulated=True)
+    if compiled:
+        compiled_head(policy, device)
+    obs = random_batch(policy.spec, 1, device, with_actions=False, dtype=DTYPES[precision])
+    eff = measure_efficiency(policy, obs, device, calls, warmup=3, max_seconds=LATENCY_SECONDS)
+    bandwidth = copy_bandwidth(device)
+    bound_ms = 1e3 * eff.head_bytes_read / bandwidth
+    return {"variant": variant.label, "policy": variant.policy, "precision": precision, "compiled": compiled,
+            "features": variant.features, "params_m": eff.params_total / 1e6, "head_params_m": eff.params_head / 1e6,
+            "cond_params_m": count_parameters(policy.conditioning_modules()) / 1e6,
+            "latency_threads": eff.latency_threads, "latency_ms": eff.latency_ms_median,
+            "latency_p90_ms": eff.latency_ms_p90, "head_latency_ms": eff.head_latency_ms_median,
+            "head_latency_p90_ms": eff.head_latency_ms_p90, "infer_act_mib": eff.infer_activation_bytes / 2**20,
+            "infer_mem_mib": eff.peak_infer_mem_bytes / 2**20, "head_mib_read": eff.head_bytes_read / 2**20,
+            "bandwidth_gbs": bandwidth / 1e9, "roofline_ms": bound_ms, "roofline_x": eff.head_latency_ms_median / bound_ms,
+            "paper_params_m": variant.paper_params_m, "paper_latency_ms": variant.paper_latency_ms,
+            "paper_memory_mib": variant.paper_memory_mib}
+
+
+def measure_training(variant: Variant, spec: PolicySpec, device: torch.device, train_steps: int,
+                     batch_size: int) -> dict:
+    """Peak memory and time of an fp32 training step of the head (the encoder's output held fixed)."""
+    policy = build_variant(variant, spec, device).train()
     head_weights = resident_bytes(policy) - resident_bytes(policy.encoder_modules())
-    row["infer_mem_mib"] = head_weights / 2**20 + row["infer_act_mib"]
-
-    # Training step of the head: the shared encoder's output is computed first and held fixed.
-    policy.train()
-    batch = random_batch(spec, batch_size, device, with_actions=True)
+    batch = random_batch(policy.spec, batch_size, device, with_actions=True)
     with torch.no_grad():
         fixed = policy.encode_observation(batch)
     policy.encode_observation = lambda _obs: fixed  # instance attribute shadows the method
@@ -141,7 +191,7 @@ def measure_variant(variant: Variant, spec: PolicySpec, device: torch.device, ca
     # any); on top, what the step allocates (activations, gradients).
     optimizer_state = sum(t.numel() * t.element_size() for state in optimizer.state.values()
                           for t in state.values() if isinstance(t, torch.Tensor))
-    row["train_mem_mib"] = (head_weights + optimizer_state + peak_memory_bytes(step, device)) / 2**20
+    train_mem = (head_weights + optimizer_state + peak_memory_bytes(step, device)) / 2**20
     if device.type == "cuda":
         torch.cuda.synchronize(device)
     t0 = time.perf_counter()
@@ -149,22 +199,36 @@ def measure_variant(variant: Variant, spec: PolicySpec, device: torch.device, ca
         step()
     if device.type == "cuda":
         torch.cuda.synchronize(device)
-    row["train_step_ms"] = 1e3 * (time.perf_counter() - t0) / train_steps
-    row.update(paper_params_m=variant.paper_params_m, paper_latency_ms=variant.paper_latency_ms,
-               paper_memory_mib=variant.paper_memory_mib)
-    return row
+    return {"train_mem_mib": train_mem, "train_step_ms": 1e3 * (time.perf_counter() - t0) / train_steps}
+
+
+def selected_variants(policies: str) -> list[Variant]:
+    """``--policies``: built-in names give their Table 1 variants, other registered names one default variant."""
+    if policies == "all":
+        return list(VARIANTS)
+    entries = discover()
+    valid = sorted(n for n, e in entries.items() if e.error is None)
+    out = []
+    for name in dict.fromkeys(p.strip() for p in policies.split(",") if p.strip()):
+        if name not in valid:
+            raise UsageError(f"unknown policy {name!r} in --policies; valid: all, {', '.join(valid)}")
+        out += [v for v in VARIANTS if v.policy == name] or [Variant(name, name, (), "plugin")]
+    if not out:
+        raise UsageError(f"no policy in --policies {policies!r}; valid: all, {', '.join(valid)}")
+    return out
 
 
 def add_ratios(table: pd.DataFrame) -> pd.DataFrame:
-    """Latency and memory relative to VITA with the same kind of features."""
+    """Latency and memory relative to VITA with the same kind of features, precision and compilation."""
     table = table.copy()
     for kind, ref_label in (("vector", "VITA MLP"), ("grid", "VITA grid transformer"), ("tokens", "VITA MLP")):
-        ref = table[table.variant == ref_label]
-        if ref.empty:
-            continue
-        rows = table.features == kind
-        table.loc[rows, "head_latency_x_vita"] = table.loc[rows, "head_latency_ms"] / ref.head_latency_ms.iloc[0]
-        table.loc[rows, "infer_mem_x_vita"] = table.loc[rows, "infer_mem_mib"] / ref.infer_mem_mib.iloc[0]
+        for (precision, compiled), same in table.groupby(["precision", "compiled"]):
+            ref = same[same.variant == ref_label]
+            if ref.empty:
+                continue
+            rows = (table.features == kind) & (table.precision == precision) & (table.compiled == compiled)
+            table.loc[rows, "head_latency_x_vita"] = table.loc[rows, "head_latency_ms"] / ref.head_latency_ms.iloc[0]
+            table.loc[rows, "infer_mem_x_vita"] = table.loc[rows, "infer_mem_mib"] / ref.infer_mem_mib.iloc[0]
     return table
 
 
@@ -172,16 +236,21 @@ def run_bench(args) -> pd.DataFrame:
     from vita_bench.policies.runner import resolve_device
 
     device = resolve_device(args.device)
+    for precision in args.precision:
+        check_precision(precision, device, allow_emulated=True)
     spec = bench_spec(args)
-    wanted = None if args.policies == "all" else {p.strip() for p in args.policies.split(",")}
+    variants = selected_variants(args.policies)
+    jobs = [(v, p, c) for v in variants for p in args.precision for c in ((False, True) if args.compile else (False,))]
     rows = []
-    for variant in VARIANTS:
-        if wanted is not None and variant.policy not in wanted:
-            continue
-        print(f"measuring {variant.label} ...", flush=True)
-        rows.append(measure_variant(variant, spec, device, args.calls, args.train_steps, args.batch_size))
-    if not rows:
-        raise UsageError(f"no variant matches --policies {args.policies!r}; policies: vita, fm, dp, act")
+    with progress_bar(total=len(jobs), desc="bench", unit="row") as bar:
+        for variant, precision, compiled in jobs:
+            bar.set_postfix_str(f"{variant.label} {precision}{' compiled' if compiled else ''}")
+            row = measure_inference(variant, spec, device, precision, compiled, args.calls)
+            if precision == "fp32" and not compiled:
+                with compute_threads(device):
+                    row.update(measure_training(variant, spec, device, args.train_steps, args.batch_size))
+            rows.append(row)
+            bar.update()
     table = add_ratios(pd.DataFrame(rows))
     table.insert(0, "device", device_name(device))
     return table
@@ -212,9 +281,12 @@ def cmd_bench(args) -> int:
         if out:
             check_writable(out)
     table = run_bench(args)
-    cols = ["variant", "params_m", "cond_params_m", "latency_ms", "head_latency_ms", "head_latency_p90_ms",
-            "infer_mem_mib", "infer_act_mib", "train_mem_mib", "train_step_ms", "head_latency_x_vita", "infer_mem_x_vita"]
+    cols = ["variant", "precision", "compiled", "params_m", "cond_params_m", "latency_ms", "head_latency_ms",
+            "head_latency_p90_ms", "infer_mem_mib", "head_mib_read", "roofline_ms", "roofline_x", "train_mem_mib",
+            "train_step_ms", "head_latency_x_vita", "infer_mem_x_vita"]
     print(table[[c for c in cols if c in table]].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    print(f"device {table.device.iloc[0]}; copy bandwidth {table.bandwidth_gbs.iloc[0]:.1f} GB/s"
+          + (", latencies with 1 thread" if table.latency_threads.iloc[0] == 1 else ""))
     if args.out:
         write_table(table, args.out)
         print(f"wrote {args.out}")

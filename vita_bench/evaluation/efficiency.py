@@ -18,6 +18,7 @@ steps of a flow, were hit hardest: by 10x and more on a busy 2-core machine.
 from __future__ import annotations
 
 import contextlib
+import functools
 import statistics
 import time
 import weakref
@@ -49,20 +50,32 @@ def _sync(device: torch.device) -> None:
         torch.mps.synchronize()
 
 
+MIN_CALLS = 5
+"""Timed calls a latency figure keeps even when its time budget runs out."""
+
+
 @torch.no_grad()
-def measure_latency(fn: Callable[[], object], device: torch.device, warmup: int = 10, calls: int = 100) -> Latency:
-    """Median and p90 wall time of ``fn()`` in milliseconds, synchronized on CUDA."""
+def measure_latency(fn: Callable[[], object], device: torch.device, warmup: int = 10, calls: int = 100,
+                    max_seconds: float | None = None) -> Latency:
+    """Median and p90 wall time of ``fn()`` in milliseconds, synchronized on CUDA.
+
+    ``max_seconds``: stop timing after this long once ``MIN_CALLS`` calls are in (a slow whole
+    policy on a small CPU gets fewer calls than a fast head); ``calls`` in the result says how many.
+    """
     for _ in range(warmup):
         fn()
     _sync(device)
     times = []
+    start = time.perf_counter()
     for _ in range(calls):
         t0 = time.perf_counter()
         fn()
         _sync(device)
         times.append(1e3 * (time.perf_counter() - t0))
+        if max_seconds is not None and len(times) >= MIN_CALLS and time.perf_counter() - start > max_seconds:
+            break
     times.sort()
-    return Latency(statistics.median(times), times[min(len(times) - 1, int(round(0.9 * (len(times) - 1))))], calls)
+    return Latency(statistics.median(times), times[min(len(times) - 1, int(round(0.9 * (len(times) - 1))))], len(times))
 
 
 @contextlib.contextmanager
@@ -135,26 +148,168 @@ MEMORY_METHOD = {
 MEMORY_METHOD["mps"] = MEMORY_METHOD["cpu"]  # MPS keeps no peak statistics either
 
 
-def resident_bytes(modules: list[nn.Module] | nn.Module) -> int:
-    """Bytes of the parameters and buffers of ``modules`` (shared tensors counted once)."""
+def _quantized_linears(module: nn.Module) -> list[nn.Module]:
+    """The dynamically quantized int8 Linears in ``module``: their weights live in packed objects,
+    outside ``parameters()`` and ``buffers()``."""
+    from torch.ao.nn.quantized.dynamic import Linear as DynamicQuantizedLinear
+
+    return [m for m in module.modules() if isinstance(m, DynamicQuantizedLinear)]
+
+
+def _packed_tensors(module: nn.Module) -> list[torch.Tensor]:
+    """Weight and bias of a dynamically quantized Linear."""
+    weight, bias = module._weight_bias()
+    return [t for t in (weight, bias) if t is not None]
+
+
+def _weights(modules: list[nn.Module] | nn.Module, buffers: bool) -> list[torch.Tensor]:
+    """Parameters (and buffers), int8 packed weights included, each tensor once."""
     if isinstance(modules, nn.Module):
         modules = [modules]
-    seen, total = set(), 0
+    seen, out = set(), []
     for m in modules:
-        for t in (*m.parameters(), *m.buffers()):
+        packed = [t for q in _quantized_linears(m) for t in _packed_tensors(q)]
+        for t in (*m.parameters(), *(m.buffers() if buffers else ()), *packed):
             if id(t) not in seen:
                 seen.add(id(t))
-                total += t.numel() * t.element_size()
-    return total
+                out.append(t)
+    return out
+
+
+def resident_bytes(modules: list[nn.Module] | nn.Module) -> int:
+    """Bytes of the parameters and buffers of ``modules`` (shared tensors counted once)."""
+    return sum(t.numel() * t.element_size() for t in _weights(modules, buffers=True))
 
 
 def count_parameters(modules: list[nn.Module] | nn.Module) -> int:
-    if isinstance(modules, nn.Module):
-        modules = [modules]
-    seen, total = set(), 0
-    for m in modules:
-        for p in m.parameters():
-            if id(p) not in seen:
-                seen.add(id(p))
-                total += p.numel()
-    return total
+    """Parameter count; a quantized Linear counts its weight and bias as before quantization."""
+    return sum(t.numel() for t in _weights(modules, buffers=False))
+
+
+class _WeightReads(TorchDispatchMode):
+    """Sums the bytes of weight tensors (or views of them) that each non-view operator takes."""
+
+    def __init__(self, module: nn.Module):
+        super().__init__()
+        self.storages = {t.untyped_storage().data_ptr() for t in (*module.parameters(), *module.buffers())}
+        self.bytes = 0
+
+    def __torch_dispatch__(self, func, types, args=(), kwargs=None):
+        if not func.is_view:
+            seen = set()
+            for t in tree_flatten((args, kwargs))[0]:
+                if isinstance(t, torch.Tensor) and t.untyped_storage().data_ptr() in self.storages:
+                    key = (t.untyped_storage().data_ptr(), t.storage_offset(), t.numel())
+                    if key not in seen:
+                        seen.add(key)
+                        self.bytes += t.numel() * t.element_size()
+        return func(*args, **(kwargs or {}))
+
+
+@torch.no_grad()
+def weight_bytes_read(fn: Callable[[], object], module: nn.Module) -> int:
+    """Bytes of ``module``'s weights that one ``fn()`` call reads: over every operator call, the
+    weight tensors it takes (a flow net's weights count once per Euler step). An int8 Linear's
+    packed weight and bias count once per call of the layer."""
+    tracker = _WeightReads(module)
+    packed = {id(q): sum(t.numel() * t.element_size() for t in _packed_tensors(q)) for q in _quantized_linears(module)}
+
+    def count_packed(layer, _inputs):
+        tracker.bytes += packed[id(layer)]
+
+    handles = [q.register_forward_pre_hook(count_packed) for q in _quantized_linears(module)]
+    try:
+        with tracker:
+            fn()
+    finally:
+        for h in handles:
+            h.remove()
+    return tracker.bytes
+
+
+COPY_BUFFER_BYTES = 256 * 2**20
+"""Larger than any CPU's last-level cache (35.8 MiB on the machine the README's figures come from)."""
+
+
+@functools.lru_cache(maxsize=None)
+def copy_bandwidth(device: torch.device, nbytes: int = COPY_BUFFER_BYTES, repeats: int = 5) -> float:
+    """Memory-copy bandwidth of ``device`` in bytes/s: best of ``repeats`` copies of an ``nbytes``
+    buffer, counting the bytes read and written (STREAM's convention); on the CPU with the one
+    thread the batch-1 latencies use."""
+    src = torch.ones(nbytes // 4, dtype=torch.float32, device=device)
+    dst = torch.empty_like(src)
+    best = float("inf")
+    with latency_threads(device):
+        dst.copy_(src)
+        for _ in range(repeats):
+            _sync(device)
+            t0 = time.perf_counter()
+            dst.copy_(src)
+            _sync(device)
+            best = min(best, time.perf_counter() - t0)
+    return 2 * nbytes / best
+
+
+@dataclass
+class Efficiency:
+    """Inference figures of one policy at batch size 1, measured the same way by eval and bench."""
+
+    latency_ms_median: float
+    latency_ms_p90: float
+    head_latency_ms_median: float
+    head_latency_ms_p90: float
+    peak_infer_mem_bytes: int
+    """Head only (shared observation encoder excluded), as the paper reports: weights + activations."""
+    infer_activation_bytes: int
+    """The activation part of ``peak_infer_mem_bytes``."""
+    peak_infer_mem_bytes_total: int
+    params_total: int
+    params_head: int
+    head_weight_bytes: int
+    """Resident bytes of the head's weights and buffers (at the policy's precision)."""
+    head_bytes_read: int
+    """Weight bytes one head call reads (:func:`weight_bytes_read`), the roofline's numerator."""
+    memory_method: str
+    latency_threads: int | None
+
+
+@torch.no_grad()
+def measure_efficiency(policy, obs: dict[str, torch.Tensor], device: torch.device, calls: int = 100,
+                       warmup: int = 10, max_seconds: float | None = None) -> Efficiency:
+    """Latency per chunk at batch size 1 (whole policy and head), peak inference memory, parameter
+    counts and the head's weight traffic. ``obs``: a batch-1 observation at the policy's dtype."""
+    from vita_bench.errors import PluginError
+
+    policy.eval()
+    try:
+        with latency_threads(device) as threads:
+            features = policy.encode_observation(obs)
+            whole = measure_latency(lambda: policy.predict_chunk(obs), device, warmup, calls, max_seconds)
+            head = measure_latency(lambda: policy.predict_from_features(features), device, warmup, calls, max_seconds)
+        head_activations = peak_memory_bytes(lambda: policy.predict_from_features(features), device)
+        whole_activations = peak_memory_bytes(lambda: policy.predict_chunk(obs), device)
+        encoder = policy.encoder_modules()
+        head_reads = weight_bytes_read(lambda: policy.predict_from_features(features), policy)
+    except PluginError:
+        raise
+    except Exception as exc:  # a plugin can fail in any way while it is timed
+        name = getattr(policy, "name", type(policy).__name__)
+        raise PluginError(f"policy {name!r} raised while its latency and memory were measured: "
+                          f"{type(exc).__name__}: {exc}") from exc
+    total_params = count_parameters(policy)
+    head_weights = resident_bytes(policy) - resident_bytes(encoder)
+    return Efficiency(
+        latency_ms_median=whole.median_ms,
+        latency_ms_p90=whole.p90_ms,
+        head_latency_ms_median=head.median_ms,
+        head_latency_ms_p90=head.p90_ms,
+        peak_infer_mem_bytes=head_weights + head_activations,
+        infer_activation_bytes=head_activations,
+        peak_infer_mem_bytes_total=resident_bytes(policy) + whole_activations,
+        params_total=total_params,
+        params_head=total_params - count_parameters(encoder),
+        head_weight_bytes=head_weights,
+        head_bytes_read=head_reads,
+        memory_method=MEMORY_METHOD[device.type],
+        latency_threads=threads,
+    )

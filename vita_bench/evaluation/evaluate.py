@@ -16,39 +16,15 @@ import torch
 
 from vita_bench import __version__
 from vita_bench.envs import get_task
-from vita_bench.errors import PluginError
-from vita_bench.evaluation.efficiency import (
-    MEMORY_METHOD,
-    count_parameters,
-    device_name,
-    latency_threads,
-    measure_latency,
-    peak_memory_bytes,
-    resident_bytes,
-)
+from vita_bench.evaluation.efficiency import Efficiency, device_name, measure_efficiency
 from vita_bench.evaluation.rollout import run_episodes
 from vita_bench.evaluation.stats import wilson_interval
 from vita_bench.leaderboard.schema import EpisodeRow, ResultRow
+from vita_bench.policies.precision import apply_precision, check_precision
 from vita_bench.policies.runner import PolicyRunner
 from vita_bench.runspec import EvalProtocol
+from vita_bench.threads import compute_threads
 from vita_bench.training.checkpoint import Checkpoint
-
-
-@dataclass
-class Efficiency:
-    latency_ms_median: float
-    latency_ms_p90: float
-    head_latency_ms_median: float
-    head_latency_ms_p90: float
-    peak_infer_mem_bytes: int
-    """Head only (shared observation encoder excluded), as the paper reports: weights + activations."""
-    infer_activation_bytes: int
-    """The activation part of ``peak_infer_mem_bytes``."""
-    peak_infer_mem_bytes_total: int
-    params_total: int
-    params_head: int
-    memory_method: str
-    latency_threads: int | None
 
 
 def sample_observation(runner: PolicyRunner, batch_size: int = 1, seed: int = 0) -> dict[str, torch.Tensor]:
@@ -58,46 +34,12 @@ def sample_observation(runner: PolicyRunner, batch_size: int = 1, seed: int = 0)
     obs = {"state": torch.randn(batch_size, spec.state_dim, generator=gen)}
     if spec.image_shape is not None:
         obs["image"] = torch.rand(batch_size, *spec.image_shape, generator=gen)
-    return {k: v.to(runner.device) for k, v in obs.items()}
+    return runner.to_policy_dtype({k: v.to(runner.device) for k, v in obs.items()})
 
 
-def measure_efficiency(runner: PolicyRunner, calls: int = 100, warmup: int = 10) -> Efficiency:
-    """Latency per chunk at batch size 1 and peak inference memory, whole policy and head."""
-    try:
-        return _measure_efficiency(runner, calls, warmup)
-    except PluginError:
-        raise
-    except Exception as exc:  # a plugin can fail in any way while it is timed
-        name = getattr(runner.policy, "name", type(runner.policy).__name__)
-        raise PluginError(f"policy {name!r} raised while its latency and memory were measured: "
-                          f"{type(exc).__name__}: {exc}") from exc
-
-
-@torch.no_grad()
-def _measure_efficiency(runner: PolicyRunner, calls: int, warmup: int) -> Efficiency:
-    policy, device = runner.policy.eval(), runner.device
-    obs = sample_observation(runner)
-    with latency_threads(device) as threads:
-        features = policy.encode_observation(obs)
-        whole = measure_latency(lambda: policy.predict_chunk(obs), device, warmup, calls)
-        head = measure_latency(lambda: policy.predict_from_features(features), device, warmup, calls)
-    total_params = count_parameters(policy)
-    encoder_params = count_parameters(policy.encoder_modules())
-    head_weights = resident_bytes(policy) - resident_bytes(policy.encoder_modules())
-    head_activations = peak_memory_bytes(lambda: policy.predict_from_features(features), device)
-    return Efficiency(
-        latency_ms_median=whole.median_ms,
-        latency_ms_p90=whole.p90_ms,
-        head_latency_ms_median=head.median_ms,
-        head_latency_ms_p90=head.p90_ms,
-        peak_infer_mem_bytes=head_weights + head_activations,
-        infer_activation_bytes=head_activations,
-        peak_infer_mem_bytes_total=resident_bytes(policy) + peak_memory_bytes(lambda: policy.predict_chunk(obs), device),
-        params_total=total_params,
-        params_head=total_params - encoder_params,
-        memory_method=MEMORY_METHOD[device.type],
-        latency_threads=threads,
-    )
+def runner_efficiency(runner: PolicyRunner, calls: int = 100, warmup: int = 10) -> Efficiency:
+    """:func:`~vita_bench.evaluation.efficiency.measure_efficiency` of a runner's policy, at its precision."""
+    return measure_efficiency(runner.policy, sample_observation(runner), runner.device, calls, warmup)
 
 
 def versions() -> dict[str, str]:
@@ -133,18 +75,23 @@ def evaluate_checkpoint(
     latency_calls: int = 100,
     progress: bool = True,
 ) -> EvalResult:
-    """Evaluate a checkpoint file under ``protocol``: one results row and its episodes."""
+    """Evaluate a checkpoint file under ``protocol``: one results row and its episodes.
+
+    The rollouts and the latency and memory figures both run at ``protocol.precision``.
+    """
+    check_precision(protocol.precision, device)  # before loading anything
     checkpoint = Path(checkpoint)
     ckpt = Checkpoint.load(checkpoint)
     run = ckpt.run
-    runner = ckpt.build_runner().to(device)
+    runner = apply_precision(ckpt.build_runner().to(device), protocol.precision)
     spec = get_task(run.task)
     t0 = time.perf_counter()
-    result = run_episodes(runner.predict_actions, run.task, run.obs_mode, protocol.episodes, protocol.eval_seed,
-                          num_envs=num_envs, vectorization=vectorization, progress=progress,
-                          batch_inference=batch_inference)
+    with compute_threads(device):
+        result = run_episodes(runner.predict_actions, run.task, run.obs_mode, protocol.episodes, protocol.eval_seed,
+                              num_envs=num_envs, vectorization=vectorization, progress=progress,
+                              batch_inference=batch_inference)
     rollout_s = time.perf_counter() - t0
-    eff = measure_efficiency(runner, calls=latency_calls)
+    eff = runner_efficiency(runner, calls=latency_calls)
     successes = int(np.sum(result.successes))
     low, high = wilson_interval(successes, result.n)
     metric = spec.extra_metrics[0] if spec.extra_metrics else ""

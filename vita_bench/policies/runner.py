@@ -64,6 +64,10 @@ class PolicyRunner(nn.Module):
             {"state": state_stats(stats, self.spec.obs_mode), "action": stats["action"]},
             mode=policy.normalization,
         )
+        self.precision = "fp32"
+        """Set by :func:`vita_bench.policies.precision.apply_precision`."""
+        self.input_dtype = torch.float32
+        """The dtype observations are cast to at the policy boundary (bf16 under that precision)."""
 
     @property
     def device(self) -> torch.device:
@@ -75,7 +79,13 @@ class PolicyRunner(nn.Module):
         if "image" in obs and self.spec.obs_mode == "image":
             image = torch.as_tensor(obs["image"], device=self.device)
             out["image"] = image.permute(0, 3, 1, 2).float().div_(255.0)
-        return out
+        return self.to_policy_dtype(out)
+
+    def to_policy_dtype(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Floating observation tensors cast to the policy's input dtype (a no-op in fp32)."""
+        if self.input_dtype == torch.float32:
+            return obs
+        return {k: v.to(self.input_dtype) if v.is_floating_point() else v for k, v in obs.items()}
 
     def training_batch(self, batch: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
         out = self.observation(batch)

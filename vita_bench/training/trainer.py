@@ -29,6 +29,7 @@ from vita_bench.fileio import atomic_write, check_writable, locked, remove_stale
 from vita_bench.policies.runner import PolicyRunner, build_runner
 from vita_bench.progress import progress_bar
 from vita_bench.runspec import RunSpec
+from vita_bench.threads import compute_threads
 from vita_bench.training.checkpoint import Checkpoint
 from vita_bench.training.ema import EMA
 from vita_bench.training.schedule import make_optimizer, warmup_cosine
@@ -142,7 +143,8 @@ def train(
     with locked(paths[0], blocking=False):
         for path in paths:  # under the lock any temporary file is a killed writer's
             remove_stale_temps(path, older_than=float("inf"))
-        return _train(spec, config, store, run_dir, options or TrainOptions(), device, periodic_eval, progress, say)
+        with compute_threads(device):  # the README's thread rule (vita_bench.threads)
+            return _train(spec, config, store, run_dir, options or TrainOptions(), device, periodic_eval, progress, say)
 
 
 def _train(spec, config, store, run_dir, options, device, periodic_eval, progress, say) -> TrainResult:

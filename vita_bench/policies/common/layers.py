@@ -26,7 +26,10 @@ class TimeEmbedding(nn.Module):
         self.mlp = nn.Sequential(nn.Linear(sinusoid_dim, hidden_dim), nn.Mish(), nn.Linear(hidden_dim, out_dim))
 
     def forward(self, t: torch.Tensor) -> torch.Tensor:
-        return self.mlp(sinusoidal_embedding(t, self.sinusoid_dim))
+        # The sinusoid is computed in fp32 and handed to the MLP in its weights' dtype (bf16 inference).
+        weight = next(self.mlp.parameters(), None)
+        dtype = weight.dtype if weight is not None else torch.float32
+        return self.mlp(sinusoidal_embedding(t, self.sinusoid_dim).to(dtype))
 
 
 class Mlp(nn.Module):

@@ -1,0 +1,59 @@
+"""How many intra-op CPU threads torch uses for each kind of work (the rule the README states).
+
+torch's default (one thread per core) oversubscribes a busy machine: every operator ends in a
+barrier that waits for the slowest thread, and a thread that lost its core to another process
+holds up all of them. On a 2-core Xeon with other jobs running (load average 6-9), a training step
+of VITA's ``cpu`` preset on image PushT at batch 32 took 4.6-5.0 s with one thread and 10.3-16.0 s
+with two. So:
+
+- latency at batch 1: one thread (:func:`vita_bench.evaluation.efficiency.latency_threads`);
+- training, and policy inference during rollouts: the CPUs this process may run on that are not
+  already busy (usable CPUs minus the rounded 1-minute load average, at least 1);
+- ``OMP_NUM_THREADS``, when set, is the user's choice and wins over both of the last two.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+
+import torch
+
+
+def usable_cpus() -> int:
+    """CPUs this process may run on (its affinity mask where the OS has one)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
+
+
+def free_cpus() -> int:
+    """Usable CPUs not already taken by running processes, by the 1-minute load average (>= 1)."""
+    try:
+        load = os.getloadavg()[0]
+    except (AttributeError, OSError):  # no load average on this OS
+        load = 0.0
+    return max(1, min(usable_cpus(), usable_cpus() - round(load)))
+
+
+def work_threads() -> int:
+    """Intra-op threads for training and rollout inference (see the module docstring)."""
+    user = os.environ.get("OMP_NUM_THREADS", "")
+    if user.isdigit() and int(user) > 0:
+        return int(user)
+    return free_cpus()
+
+
+@contextlib.contextmanager
+def compute_threads(device: torch.device):
+    """:func:`work_threads` intra-op threads for the block on the CPU (other devices: unchanged)."""
+    if device.type != "cpu":
+        yield None
+        return
+    previous = torch.get_num_threads()
+    threads = work_threads()
+    torch.set_num_threads(threads)
+    try:
+        yield threads
+    finally:
+        torch.set_num_threads(previous)
