@@ -3,9 +3,14 @@
 import dataclasses
 
 import pandas as pd
+import pytest
+import torch
+from torch import nn
 
 from vita_bench.cli import main
-from vita_bench.evaluation import bench
+from vita_bench.evaluation import bench, efficiency
+from vita_bench.policies import Policy, PolicyConfig
+from vita_bench.policies.registry import PolicyEntry
 
 TINY = {
     "vita": (("latent_dim", "32"), ("flow_layers", "1"), ("decoder_blocks", "1"), ("time_sinusoid_dim", "16"),
@@ -18,6 +23,15 @@ TINY = {
 }
 
 
+@pytest.fixture(autouse=True)
+def small_copy_buffer(monkeypatch):
+    """The bandwidth figure from a 4 MiB copy: a test checks the columns, not the machine."""
+    monkeypatch.setattr(efficiency, "COPY_BUFFER_BYTES", 4 * 2**20)
+    efficiency.copy_bandwidth.cache_clear()
+    yield
+    efficiency.copy_bandwidth.cache_clear()
+
+
 def test_bench_runs_every_variant_on_tiny_sizes(tmp_path, monkeypatch, capsys):
     tiny = tuple(dataclasses.replace(v, overrides=v.overrides + TINY[v.policy]) for v in bench.VARIANTS)
     monkeypatch.setattr(bench, "VARIANTS", tiny)
@@ -28,9 +42,56 @@ def test_bench_runs_every_variant_on_tiny_sizes(tmp_path, monkeypatch, capsys):
     assert table.variant.tolist() == [v.label for v in bench.VARIANTS]
     assert (table.params_m > table.head_params_m).all() and (table.head_latency_ms > 0).all()
     assert (table.train_step_ms > 0).all() and (table.infer_mem_mib > 0).all()
-    vita = table[table.policy == "vita"]
-    assert (vita.cond_params_m == 0).all()
+    assert (table[table.policy == "vita"].cond_params_m == 0).all()
     assert (table[table.policy != "vita"].cond_params_m > 0).all()
     assert table.loc[table.variant == "VITA MLP", "head_latency_x_vita"].iloc[0] == 1.0
-    assert (table.latency_threads == 1).all()
+    assert (table.latency_threads == 1).all() and (table.precision == "fp32").all()
+    assert (table.roofline_ms > 0).all() and (table.roofline_x > 0).all() and (table.head_mib_read > 0).all()
+    # VITA's flow net is read once per Euler step: more bytes read per chunk than its head holds.
+    vita = table[table.variant == "VITA MLP"].iloc[0]
+    assert vita.head_mib_read > vita.infer_mem_mib - vita.infer_act_mib
     assert "FM U-Net+FiLM" in capsys.readouterr().out
+
+
+class PlugConfig(PolicyConfig):
+    pass
+
+
+class Plug(Policy):
+    """A plugin-style policy: an MLP from the state to the chunk."""
+
+    name = "plug"
+    config_class = dataclasses.dataclass(PlugConfig)
+
+    def __init__(self, config, spec):
+        super().__init__(config, spec)
+        self.net = nn.Sequential(nn.Linear(spec.state_dim, 64), nn.ReLU(), nn.Linear(64, spec.horizon * spec.action_dim))
+
+    def encode_observation(self, obs):
+        return obs["state"]
+
+    def predict_from_features(self, features):
+        return self.net(features).view(-1, self.spec.horizon, self.spec.action_dim)
+
+    def compute_loss(self, batch):
+        loss = (self.predict_chunk(batch).float() - batch["action"]).pow(2).mean()
+        return loss, {}
+
+
+def test_bench_takes_any_registered_policy_and_rows_per_precision(tmp_path, monkeypatch):
+    entries = {"plug": PolicyEntry("plug", "tests:Plug", "test-plugin", Plug)}
+    monkeypatch.setattr(bench, "discover", lambda: entries)
+    monkeypatch.setattr(bench, "load_policy_class", lambda name: entries[name].policy_class)
+    out = tmp_path / "bench.csv"
+    assert main(["bench", "--policies", "plug", "--precision", "fp32,bf16,int8", "--image-size", "8x8", "--action-dim", "3",
+                 "--state-dim", "4",
+                 "--calls", "2", "--train-steps", "1", "--batch-size", "2", "--device", "cpu", "--out", str(out)]) == 0
+    table = pd.read_csv(out)
+    assert table.precision.tolist() == ["fp32", "bf16", "int8"] and (table.variant == "plug").all()
+    fp32, bf16, int8 = (table.iloc[k] for k in range(3))
+    assert fp32.train_step_ms > 0 and pd.isna(int8.train_step_ms)  # training is measured in fp32 only
+    weights = (4 * 64 + 64 + 64 * 16 * 3 + 16 * 3)
+    assert fp32.head_mib_read * 2**20 == pytest.approx(4 * weights)
+    assert bf16.head_mib_read * 2**20 == pytest.approx(2 * weights)
+    assert int8.head_mib_read < bf16.head_mib_read
+    assert main(["bench", "--policies", "nope", "--device", "cpu"]) == 2

@@ -232,10 +232,11 @@ COPY_BUFFER_BYTES = 256 * 2**20
 
 
 @functools.lru_cache(maxsize=None)
-def copy_bandwidth(device: torch.device, nbytes: int = COPY_BUFFER_BYTES, repeats: int = 5) -> float:
+def copy_bandwidth(device: torch.device, nbytes: int | None = None, repeats: int = 5) -> float:
     """Memory-copy bandwidth of ``device`` in bytes/s: best of ``repeats`` copies of an ``nbytes``
-    buffer, counting the bytes read and written (STREAM's convention); on the CPU with the one
-    thread the batch-1 latencies use."""
+    buffer (default ``COPY_BUFFER_BYTES``), counting the bytes read and written (STREAM's
+    convention); on the CPU with the one thread the batch-1 latencies use. Cached per argument set."""
+    nbytes = nbytes or COPY_BUFFER_BYTES
     src = torch.ones(nbytes // 4, dtype=torch.float32, device=device)
     dst = torch.empty_like(src)
     best = float("inf")

@@ -27,6 +27,10 @@ from vita_bench.threads import compute_threads
 from vita_bench.training.checkpoint import Checkpoint
 
 
+LATENCY_CALLS = 100
+"""Timed calls per latency figure of an evaluation (after 10 warm-up calls)."""
+
+
 def sample_observation(runner: PolicyRunner, batch_size: int = 1, seed: int = 0) -> dict[str, torch.Tensor]:
     """A normalized observation batch of the policy's shapes, for timing and memory."""
     spec = runner.spec
@@ -72,7 +76,7 @@ def evaluate_checkpoint(
     vectorization: str = "async",
     batch_inference: bool = False,
     device: torch.device = torch.device("cpu"),
-    latency_calls: int = 100,
+    latency_calls: int | None = None,
     progress: bool = True,
 ) -> EvalResult:
     """Evaluate a checkpoint file under ``protocol``: one results row and its episodes.
@@ -91,7 +95,7 @@ def evaluate_checkpoint(
                               num_envs=num_envs, vectorization=vectorization, progress=progress,
                               batch_inference=batch_inference)
     rollout_s = time.perf_counter() - t0
-    eff = runner_efficiency(runner, calls=latency_calls)
+    eff = runner_efficiency(runner, calls=latency_calls or LATENCY_CALLS)
     successes = int(np.sum(result.successes))
     low, high = wilson_interval(successes, result.n)
     metric = spec.extra_metrics[0] if spec.extra_metrics else ""
