@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import pandas as pd
 import torch
+from torch.utils._pytree import tree_map
 
 from vita_bench.argtypes import image_size, whole_number
 from vita_bench.errors import UsageError
@@ -169,14 +170,21 @@ def measure_inference(variant: Variant, spec: PolicySpec, device: torch.device, 
             "paper_memory_mib": variant.paper_memory_mib}
 
 
+FEATURE_ROWS = 8
+"""Observations the encoder runs on for a training-step figure: the head's cost does not depend on
+the feature values, and encoding a whole batch of 240x320 images takes a CPU minutes."""
+
+
 def measure_training(variant: Variant, spec: PolicySpec, device: torch.device, train_steps: int,
                      batch_size: int) -> dict:
     """Peak memory and time of an fp32 training step of the head (the encoder's output held fixed)."""
     policy = build_variant(variant, spec, device).train()
     head_weights = resident_bytes(policy) - resident_bytes(policy.encoder_modules())
     batch = random_batch(policy.spec, batch_size, device, with_actions=True)
-    with torch.no_grad():
-        fixed = policy.encode_observation(batch)
+    with torch.no_grad():  # the encoder's output for a few observations, tiled to the batch
+        few = {k: v[:FEATURE_ROWS] for k, v in batch.items()}
+        fixed = tree_map(lambda t: t.repeat_interleave(-(-batch_size // len(t)), 0)[:batch_size],
+                         policy.encode_observation(few))
     policy.encode_observation = lambda _obs: fixed  # instance attribute shadows the method
     optimizer = torch.optim.AdamW(policy.parameters(), lr=1e-4)
 
@@ -263,9 +271,10 @@ def plot(table: pd.DataFrame, path: str) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4))
+    labels = table.variant + " " + table.precision + table.compiled.map({True: " compiled", False: ""})
     for ax, col, label in ((axes[0], "head_latency_ms", "head latency (ms / chunk, batch 1)"),
                            (axes[1], "infer_mem_mib", "peak inference memory of the head (MiB)")):
-        ax.barh(table.variant, table[col], color=["tab:green" if p == "vita" else "tab:gray" for p in table.policy])
+        ax.barh(labels, table[col], color=["tab:green" if p == "vita" else "tab:gray" for p in table.policy])
         ax.set_xlabel(label)
         ax.invert_yaxis()
     fig.suptitle(f"vita-bench bench on {table.device.iloc[0]}")
