@@ -41,7 +41,7 @@ def test_good_values_parse():
     assert (args.calls, args.train_steps, args.batch_size, args.action_dim, args.state_dim) == (1, 2, 3, 4, 5)
     assert args.image_size == "64x48"
     defaults = parse()
-    assert (defaults.calls, defaults.train_steps, defaults.batch_size, defaults.image_size) == (50, 2, 128, "240x320")
+    assert (defaults.calls, defaults.train_steps, defaults.batch_size, defaults.image_size) == (50, 2, 32, "240x320")
     assert defaults.precision == ("fp32",) and parse("--precision", "int8, fp32").precision == ("int8", "fp32")
 
 

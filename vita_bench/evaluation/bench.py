@@ -102,7 +102,7 @@ def add_arguments(p) -> None:
     p.add_argument("--calls", type=positive, default=50,
                    help=f"timed calls per latency figure, at most {LATENCY_SECONDS:g} s of them (default 50)")
     p.add_argument("--train-steps", type=positive, default=2, help="timed fp32 training steps (default 2)")
-    p.add_argument("--batch-size", type=positive, default=128, help="training batch size (default 128)")
+    p.add_argument("--batch-size", type=positive, default=32, help="training batch size (default 32)")
     p.add_argument("--out", default=None, help="write the table as CSV")
     p.add_argument("--plot", default=None, help="write a latency / memory bar chart PNG")
 
