@@ -28,7 +28,7 @@ import torch
 from torch.utils._pytree import tree_map
 
 from vita_bench.argtypes import image_size, whole_number
-from vita_bench.errors import UsageError
+from vita_bench.errors import PluginError, UsageError
 from vita_bench.evaluation.efficiency import (
     copy_bandwidth,
     count_parameters,
@@ -253,10 +253,16 @@ def run_bench(args) -> pd.DataFrame:
     with progress_bar(total=len(jobs), desc="bench", unit="row") as bar:
         for variant, precision, compiled in jobs:
             bar.set_postfix_str(f"{variant.label} {precision}{' compiled' if compiled else ''}")
-            row = measure_inference(variant, spec, device, precision, compiled, args.calls)
-            if precision == "fp32" and not compiled:
-                with compute_threads(device):
-                    row.update(measure_training(variant, spec, device, args.train_steps, args.batch_size))
+            try:
+                row = measure_inference(variant, spec, device, precision, compiled, args.calls)
+                if precision == "fp32" and not compiled:
+                    with compute_threads(device):
+                        row.update(measure_training(variant, spec, device, args.train_steps, args.batch_size))
+            except (UsageError, PluginError):
+                raise
+            except Exception as exc:  # a plugin can fail in any way while it is built or trained
+                raise PluginError(f"policy {variant.policy!r} raised in the bench ({variant.label}, {precision}): "
+                                  f"{type(exc).__name__}: {exc}") from exc
             rows.append(row)
             bar.update()
     table = add_ratios(pd.DataFrame(rows))
