@@ -13,6 +13,10 @@ each operator of a batch-1 chunk takes microseconds, so with several OpenMP thre
 measures thread wake-ups and barrier waits (and, on a shared machine, other processes' time
 slices) rather than the policy. Heads that run many small operators in a row, such as the Euler
 steps of a flow, were hit hardest: by 10x and more on a busy 2-core machine.
+
+The roofline of a head: :func:`weight_bytes_read` (the weight bytes one chunk reads) over
+:func:`copy_bandwidth` (the device's memory-copy bandwidth) is the least time a chunk can take
+when streaming the weights is the limit, as it is at batch size 1.
 """
 
 from __future__ import annotations

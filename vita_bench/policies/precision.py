@@ -62,8 +62,6 @@ def check_precision(precision: str, device: torch.device, allow_emulated: bool =
 
 def quantize_linear_int8(module: nn.Module) -> nn.Module:
     """``module`` with every ``nn.Linear`` replaced by a dynamically quantized int8 Linear (in place)."""
-    if "x86" in torch.backends.quantized.supported_engines:
-        torch.backends.quantized.engine = "x86"
     with warnings.catch_warnings():
         # torch.ao.quantization's import and quantize_dynamic warn that they are deprecated; see the
         # module docstring for why this path is still the right one.
