@@ -77,7 +77,12 @@ def plan_run(
     """Validate every part of a run (task, policy, config values, demo set) and name it."""
     task_spec = get_task(task)
     check_obs_mode(obs_mode)
-    config_class = load_policy_class(policy).config_class
+    policy_class = load_policy_class(policy)
+    if hasattr(policy_class, "import_checkpoint"):
+        raise UsageError(f"policy {policy!r} is not trained on demos: evaluate a model file with "
+                         f"`vita-bench eval --policy {policy} --checkpoint FILE --task TASK`"
+                         + (" or train one with `vita-bench rl`" if policy == "sb3" else ""))
+    config_class = policy_class.config_class
     config = build_config(config_class, preset, overrides)
     images = obs_mode == "image"
     store = None
@@ -89,7 +94,7 @@ def plan_run(
     else:
         demos = DemoSpec(episodes=demo_episodes or task_spec.paper_demos, seed=demo_seed, images=images)
     spec = RunSpec(
-        task=task, policy=policy, variant=str(getattr(config, "variant", "default")), obs_mode=obs_mode,
+        task=task_spec.name, policy=policy, variant=str(getattr(config, "variant", "default")), obs_mode=obs_mode,
         preset=preset, overrides=canonical_overrides(config_class, preset, config), seed=seed,
         steps=steps or task_spec.default_train_steps, batch_size=batch_size, demos=demos,
     )
@@ -108,11 +113,35 @@ def make_demos(task: str, demos: DemoSpec, data_root: str | Path, execution: Exe
     from vita_bench.datasets.demos import generate_demos
     from vita_bench.fileio import check_writable
 
+    task = get_task(task).name  # the store's path and attributes use the canonical spelling
     path = check_writable(path or demo_store_path(data_root, task, demos))
     store, report = generate_demos(task, demos.episodes, seed=demos.seed, with_images=demos.images,
                                    progress=execution.progress, workers=execution.demo_workers)
     say(report.summary())
     return store.save(path)
+
+
+def demo_videos(store_path: str | Path, request) -> list[Path]:
+    """Videos of a scripted store's expert attempts (a VideoRequest picks them), written atomically to
+    ``<store>_videos/``; returns the kept files."""
+    from vita_bench.datasets.demos import expert_videos
+    from vita_bench.evaluation.video import EpisodeVideos
+    from vita_bench.fileio import atomic_write_dir
+
+    import zarr
+
+    store_path = Path(store_path)
+    attrs = dict(zarr.open_group(str(store_path), mode="r").attrs)  # the attributes only, not the arrays
+    first, attempts = int(attrs["seed"]), int(attrs["attempts"])
+    target = store_path.with_name(f"{store_path.stem}_videos")
+    names: list[str] = []
+
+    def write(tmp: Path) -> None:
+        names.extend(p.name for p in expert_videos(attrs["task"], range(first, first + attempts),
+                                                   EpisodeVideos(attrs["task"], request, tmp)))
+
+    atomic_write_dir(target, write)
+    return [target / name for name in names]
 
 
 def ensure_demos(run: PlannedRun, data_root: str | Path, execution: Execution, say: Say = print) -> EpisodeStore:
@@ -125,14 +154,19 @@ def ensure_demos(run: PlannedRun, data_root: str | Path, execution: Execution, s
     candidates = [demo_store_path(data_root, spec.task, with_images)]
     if not spec.demos.images:
         candidates.append(demo_store_path(data_root, spec.task, spec.demos))
-    for path in candidates:
-        if path.exists():
-            store = EpisodeStore.load(path)
-            store.check_fits(task_spec, spec.demos.images)
-            return store
-    say(f"no demonstrations at {candidates[-1]}: generating {spec.demos.episodes} scripted {spec.task} episodes "
-        f"(seeds from {spec.demos.seed}{', with images' if spec.demos.images else ', state only'})")
-    return EpisodeStore.load(make_demos(spec.task, spec.demos, data_root, execution, say))
+    # Under the lock of the store this run would generate: concurrent runs (a sweep's jobs) that need
+    # the same missing demos wait for one of them to make it instead of each making it.
+    from vita_bench.fileio import locked
+
+    with locked(candidates[-1]):
+        for path in candidates:
+            if path.exists():
+                store = EpisodeStore.load(path)
+                store.check_fits(task_spec, spec.demos.images)
+                return store
+        say(f"no demonstrations at {candidates[-1]}: generating {spec.demos.episodes} scripted {spec.task} episodes "
+            f"(seeds from {spec.demos.seed}{', with images' if spec.demos.images else ', state only'})")
+        return EpisodeStore.load(make_demos(spec.task, spec.demos, data_root, execution, say))
 
 
 # -- training ----------------------------------------------------------------------------------
@@ -144,6 +178,7 @@ def periodic_evaluator(spec: RunSpec, options: TrainOptions, execution: Executio
     """The periodic evaluation a training run calls: (success rate, episodes) of a runner."""
 
     def evaluate_runner(runner) -> tuple[float, int]:
+        runner.eval()  # without EMA this is the training model itself (the trainer sets train() again)
         result = run_episodes(runner.predict_actions, spec.task, spec.obs_mode, options.eval_episodes,
                               options.eval_seed, num_envs=execution.envs, vectorization=execution.vectorization,
                               progress=False, batch_inference=execution.batch_inference)
@@ -186,6 +221,22 @@ def ensure_checkpoint(run: PlannedRun, data_root: str | Path, runs_root: str | P
     return train_run(run, data_root, runs_root, options, execution, directory, say).last
 
 
+def import_checkpoint(policy: str, path: str | Path, task: str | None, obs_mode: str | None,
+                      overrides: dict[str, str], runs_root: str | Path, directory: str | Path | None = None,
+                      statistics: str | Path | None = None) -> Path:
+    """A foreign model file (a policy class with ``import_checkpoint``, e.g. ``sb3``) saved as the
+    ``last.pt`` of its run directory, which its identity (the file's hash) names."""
+    if task is None:
+        raise UsageError(f"a {policy} model file does not name its task: give --task")
+    ckpt = load_policy_class(policy).import_checkpoint(Path(path), task, obs_mode, overrides, statistics)
+    directory = Path(directory) if directory is not None else run_dir(ckpt.run, runs_root)
+    last = directory / "last.pt"
+    if last.exists() and Checkpoint.load(last).run != ckpt.run:
+        raise UsageError(ckpt.run.mismatch(Checkpoint.load(last).run, str(last)))
+    directory.mkdir(parents=True, exist_ok=True)
+    return ckpt.save(last)
+
+
 def checkpoint_of(directory: Path, protocol: EvalProtocol) -> Path:
     if protocol.checkpoint == "best":
         best = directory / "best.pt"
@@ -196,10 +247,10 @@ def checkpoint_of(directory: Path, protocol: EvalProtocol) -> Path:
 
 
 # -- evaluation --------------------------------------------------------------------------------
-def evaluate(checkpoint: str | Path, protocol: EvalProtocol, execution: Execution) -> EvalResult:
+def evaluate(checkpoint: str | Path, protocol: EvalProtocol, execution: Execution, recorder=None) -> EvalResult:
     return evaluate_checkpoint(checkpoint, protocol, num_envs=execution.envs, vectorization=execution.vectorization,
                                batch_inference=execution.batch_inference, device=execution.device,
-                               progress=execution.progress)
+                               progress=execution.progress, recorder=recorder)
 
 
 def record(result: EvalResult, results: str | Path) -> Path:

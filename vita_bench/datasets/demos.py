@@ -10,10 +10,9 @@ from __future__ import annotations
 import contextlib
 import multiprocessing
 import time
-from collections.abc import Iterable, Iterator
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -22,6 +21,7 @@ from vita_bench.datasets.store import LOWDIM_KEYS, EpisodeStore
 from vita_bench.envs import get_task, make_env, make_expert
 from vita_bench.envs.processes import worker_start_method
 from vita_bench.progress import progress_bar
+from vita_bench.stats import wilson_interval
 
 
 @dataclass
@@ -47,9 +47,14 @@ class DemoReport:
         )
 
 
-def record_episode(env, expert, seed: int, camera: str | None, store_info_keys=()) -> tuple[dict, bool]:
-    """One expert episode as per-step arrays, and whether it succeeded."""
+def record_episode(env, expert, seed: int, camera: str | None, store_info_keys=(),
+                   on_frame: Callable[[], None] | None = None) -> tuple[dict, bool]:
+    """One expert episode as per-step arrays, and whether it succeeded.
+
+    ``on_frame`` is called after the reset and after every step (to record a video)."""
     obs, info = env.reset(seed=seed)
+    if on_frame is not None:
+        on_frame()
     expert.reseed(seed)
     expert.reset(obs, info)
     steps: dict[str, list] = {k: [] for k in LOWDIM_KEYS + tuple(store_info_keys)}
@@ -66,6 +71,8 @@ def record_episode(env, expert, seed: int, camera: str | None, store_info_keys=(
         if camera is not None:
             steps["img"].append(obs["pixels"][camera])
         obs, _, terminated, truncated, info = env.step(action)
+        if on_frame is not None:
+            on_frame()
         success = success or bool(info.get("is_success", False))
         if terminated or truncated:
             break
@@ -175,8 +182,6 @@ def expert_trial(task: str, episodes: int, seed: int = 0, with_images: bool = Fa
     Returns successes, the success rate with its 95% Wilson interval, the mean episode length,
     episodes per minute and the seeds that failed.
     """
-    from vita_bench.evaluation.stats import wilson_interval
-
     wins, lengths, failed, t0 = 0, [], [], time.perf_counter()
     seeds = range(seed, seed + episodes)
     with recorded_episodes(task, seeds, with_images, workers) as results:
@@ -197,5 +202,22 @@ def expert_trial(task: str, episodes: int, seed: int = 0, with_images: bool = Fa
     }
 
 
-def default_store_path(data_root: str | Path, task: str) -> Path:
-    return Path(data_root) / task / "demos.zarr"
+def expert_videos(task: str, seeds: Iterable[int], videos) -> list[Path]:
+    """Videos of the expert on ``seeds`` (attempt ``k`` is episode ``k``), recorded by ``videos``
+    (an :class:`~vita_bench.evaluation.video.EpisodeVideos`). Each episode is a function of its seed,
+    so these are the episodes the store was made of."""
+    from vita_bench.evaluation.video import make_video_env
+
+    env = make_video_env(task, render_pixels=False)
+    env.recording = True
+    expert = make_expert(task, env)
+    try:
+        for k, seed in enumerate(seeds):
+            if videos.wants(k):
+                videos.start(k, seed)
+                episode, success = record_episode(env, expert, seed, None,
+                                                  on_frame=lambda: videos.add(k, env.video_frame()))
+                videos.end(k, success, len(episode["action"]))
+    finally:
+        env.close()
+    return videos.finish()

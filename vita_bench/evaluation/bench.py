@@ -94,7 +94,7 @@ def add_arguments(p) -> None:
     p.add_argument("--policies", default="all",
                    help="comma-separated policy names: built-ins give their Table 1 variants, any other registered "
                         "policy (plugins too) is built with its default config (default all built-in variants)")
-    p.add_argument("--device", default="auto")
+    p.add_argument("--device", default="auto", help="auto (CUDA, then MPS, then the CPU), cpu, cuda or mps")
     p.add_argument("--precision", type=precision_list, default=("fp32",),
                    help="fp32, bf16, int8 or a comma-separated list: one row per variant and precision (default fp32)")
     p.add_argument("--compile", action="store_true",

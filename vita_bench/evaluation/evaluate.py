@@ -18,7 +18,7 @@ from vita_bench import __version__
 from vita_bench.envs import get_task
 from vita_bench.evaluation.efficiency import Efficiency, device_name, measure_efficiency
 from vita_bench.evaluation.rollout import run_episodes
-from vita_bench.evaluation.stats import wilson_interval
+from vita_bench.stats import wilson_interval
 from vita_bench.leaderboard.schema import EpisodeRow, ResultRow
 from vita_bench.policies.precision import apply_precision, check_precision
 from vita_bench.policies.runner import PolicyRunner
@@ -78,10 +78,12 @@ def evaluate_checkpoint(
     device: torch.device = torch.device("cpu"),
     latency_calls: int | None = None,
     progress: bool = True,
+    recorder=None,
 ) -> EvalResult:
     """Evaluate a checkpoint file under ``protocol``: one results row and its episodes.
 
-    The rollouts and the latency and memory figures both run at ``protocol.precision``.
+    The rollouts and the latency and memory figures both run at ``protocol.precision``;
+    ``recorder`` (:class:`~vita_bench.evaluation.video.EpisodeVideos`) records rollout videos.
     """
     check_precision(protocol.precision, device)  # before loading anything
     checkpoint = Path(checkpoint)
@@ -93,7 +95,7 @@ def evaluate_checkpoint(
     with compute_threads(device):
         result = run_episodes(runner.predict_actions, run.task, run.obs_mode, protocol.episodes, protocol.eval_seed,
                               num_envs=num_envs, vectorization=vectorization, progress=progress,
-                              batch_inference=batch_inference)
+                              batch_inference=batch_inference, recorder=recorder)
     rollout_s = time.perf_counter() - t0
     eff = runner_efficiency(runner, calls=latency_calls or LATENCY_CALLS)
     successes = int(np.sum(result.successes))
@@ -104,9 +106,11 @@ def evaluate_checkpoint(
         row_id=row_id,
         time=datetime.now(timezone.utc).isoformat(timespec="seconds"),
         run_id=run.run_id, config_id=run.config_id,
-        task=run.task, policy=run.policy, variant=run.variant, obs_mode=run.obs_mode, preset=run.preset or "paper",
+        task=run.task, policy=run.policy, variant=run.variant, obs_mode=run.obs_mode,
+        preset=run.preset or ("paper" if run.demos else ""),
         overrides=run.overrides_text, seed=run.seed, steps=run.steps, batch_size=run.batch_size,
-        demo_episodes=run.demos.episodes, demo_seed=run.demos.seed, demo_store=run.demos.store or "",
+        demo_episodes=run.demos.episodes if run.demos else None, demo_seed=run.demos.seed if run.demos else None,
+        demo_store=(run.demos.store or "") if run.demos else "", origin=run.origin,
         protocol_id=protocol.protocol_id, eval_checkpoint=protocol.checkpoint, episodes=result.n,
         eval_seed=protocol.eval_seed, precision=protocol.precision,
         envs=min(num_envs, protocol.episodes), vectorization=vectorization, batch_inference=batch_inference,

@@ -72,7 +72,7 @@ class ActionDecoder(nn.Module):
 
 
 class FlowLayer(nn.Module):
-    """x + gate * MLP(modulate(LN(x), shift, scale)), modulation from the time embedding."""
+    """x + gate * MLP(LN(x) * (1 + scale) + shift), modulation from the time embedding."""
 
     def __init__(self, dim: int, mlp_ratio: float):
         super().__init__()
@@ -208,9 +208,6 @@ class VITAPolicy(Policy):
         self._inference_modulations: tuple | None = None
 
     # -- parts -----------------------------------------------------------------------------
-    def encode_observation(self, obs):
-        return self.observer(obs)
-
     def encode_actions(self, actions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor | None]:
         """z1 and, for the variational ablation, the KL term."""
         out = self.action_encoder(actions)
