@@ -10,6 +10,7 @@ import torch
 
 from cli_helpers import one_error_line, vita_state
 from policy_helpers import IMAGE_SPEC
+from vita_bench import load_policy
 from vita_bench.cli import main
 from vita_bench.errors import UsageError
 from vita_bench.evaluation import evaluate
@@ -94,6 +95,8 @@ def test_eval_int8_writes_its_own_row_and_leaderboard_line(pusht_store_path, wor
     assert rows.precision.tolist() == ["fp32", "int8"] and rows.protocol_id.nunique() == 2
     board = leaderboard(rows)
     assert sorted(board.precision) == ["fp32", "int8"] and (board.seeds == 1).all()
+    predictor = load_policy(rows.checkpoint.iloc[0], precision="int8")  # the public load API takes it too
+    assert predictor.runner.precision == "int8" and predictor.runner.policy.training is False
 
 
 def test_bad_precision_is_one_error_line(capsys):

@@ -87,11 +87,17 @@ class CheckpointPredictor:
         return (actions[0] if single else actions), state
 
 
-def load_policy(checkpoint: str | Path, device: str = "cpu") -> CheckpointPredictor:
-    """A vita-bench checkpoint (``last.pt``, ``best.pt``, an imported SB3 model's) ready to act."""
+def load_policy(checkpoint: str | Path, device: str = "cpu", precision: str = "fp32") -> CheckpointPredictor:
+    """A vita-bench checkpoint (``last.pt``, ``best.pt``, an imported SB3 model's) ready to act.
+
+    ``precision``: ``fp32``, ``bf16`` or ``int8`` (see :mod:`vita_bench.policies.precision`).
+    """
+    from vita_bench.policies.precision import apply_precision, check_precision
     from vita_bench.policies.runner import resolve_device
     from vita_bench.training.checkpoint import Checkpoint
 
+    target = resolve_device(device)
+    check_precision(precision, target)
     ckpt = Checkpoint.load(checkpoint)
-    runner = ckpt.build_runner().to(resolve_device(device))
+    runner = apply_precision(ckpt.build_runner().to(target), precision)
     return CheckpointPredictor(runner, ckpt.run.task, ckpt.run.obs_mode)
