@@ -45,15 +45,20 @@ def work_threads() -> int:
 
 
 @contextlib.contextmanager
-def compute_threads(device: torch.device):
-    """:func:`work_threads` intra-op threads for the block on the CPU (other devices: unchanged)."""
+def intra_op_threads(device: torch.device, count: int):
+    """``count`` torch intra-op threads for the block on the CPU (other devices: unchanged);
+    yields the count, or ``None`` off the CPU."""
     if device.type != "cpu":
         yield None
         return
     previous = torch.get_num_threads()
-    threads = work_threads()
-    torch.set_num_threads(threads)
+    torch.set_num_threads(count)
     try:
-        yield threads
+        yield count
     finally:
         torch.set_num_threads(previous)
+
+
+def compute_threads(device: torch.device):
+    """:func:`work_threads` intra-op threads for the block (training, rollouts)."""
+    return intra_op_threads(device, work_threads())

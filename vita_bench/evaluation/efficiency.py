@@ -21,7 +21,6 @@ when streaming the weights is the limit, as it is at batch size 1.
 
 from __future__ import annotations
 
-import contextlib
 import functools
 import statistics
 import time
@@ -33,6 +32,8 @@ import torch
 from torch import nn
 from torch.utils._python_dispatch import TorchDispatchMode
 from torch.utils._pytree import tree_flatten
+
+from vita_bench.threads import intra_op_threads
 
 
 @dataclass
@@ -82,18 +83,9 @@ def measure_latency(fn: Callable[[], object], device: torch.device, warmup: int 
     return Latency(statistics.median(times), times[min(len(times) - 1, int(round(0.9 * (len(times) - 1))))], len(times))
 
 
-@contextlib.contextmanager
 def latency_threads(device: torch.device):
     """One intra-op thread on the CPU for the duration of the block (see the module docstring)."""
-    if device.type != "cpu":
-        yield None
-        return
-    previous = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        yield 1
-    finally:
-        torch.set_num_threads(previous)
+    return intra_op_threads(device, 1)
 
 
 class _TensorBytes(TorchDispatchMode):
