@@ -1,17 +1,17 @@
-"""The CPU thread rule: free CPUs by the load average for training and rollouts, unless OMP_NUM_THREADS says."""
+"""The CPU thread rule: half the CPUs for training and rollouts, unless OMP_NUM_THREADS says."""
 
 import torch
 
 from vita_bench import threads
 
 
-def test_work_threads_follow_the_load_and_the_user(monkeypatch):
-    monkeypatch.setattr(threads, "usable_cpus", lambda: 4)
+def test_work_threads_follow_the_machine_and_the_user(monkeypatch):
     monkeypatch.delenv("OMP_NUM_THREADS", raising=False)
-    monkeypatch.setattr(threads.os, "getloadavg", lambda: (1.4, 0.0, 0.0))
-    assert threads.work_threads() == 3
-    monkeypatch.setattr(threads.os, "getloadavg", lambda: (9.0, 0.0, 0.0))
-    assert threads.work_threads() == 1  # a busy machine: one thread, never zero
+    for cpus, expected in ((16, 8), (2, 1), (1, 1)):
+        monkeypatch.setattr(threads, "usable_cpus", lambda cpus=cpus: cpus)
+        assert threads.work_threads() == expected
+    monkeypatch.setattr(threads.os, "getloadavg", lambda: (9.0, 0.0, 0.0))  # the load does not matter
+    assert threads.work_threads() == 1
     monkeypatch.setenv("OMP_NUM_THREADS", "2")
     assert threads.work_threads() == 2
 

@@ -7,9 +7,11 @@ of VITA's ``cpu`` preset on image PushT at batch 32 took 4.6-5.0 s with one thre
 with two. So:
 
 - latency at batch 1: one thread (:func:`vita_bench.evaluation.efficiency.latency_threads`);
-- training, and policy inference during rollouts: the CPUs this process may run on that are not
-  already busy (usable CPUs minus the rounded 1-minute load average, at least 1);
-- ``OMP_NUM_THREADS``, when set, is the user's choice and wins over both of the last two.
+- training, and policy inference during rollouts: half the CPUs this process may run on (at least
+  1), leaving the rest to the environment and demo worker processes that run beside it. The count
+  depends on the machine only, never on its load at the moment: a different thread count can round
+  a reduction differently, and a run resumed on the same machine must be the run it would have been;
+- ``OMP_NUM_THREADS``, when set, is the user's choice and wins over the second rule.
 """
 
 from __future__ import annotations
@@ -27,21 +29,12 @@ def usable_cpus() -> int:
     return os.cpu_count() or 1
 
 
-def free_cpus() -> int:
-    """Usable CPUs not already taken by running processes, by the 1-minute load average (>= 1)."""
-    try:
-        load = os.getloadavg()[0]
-    except (AttributeError, OSError):  # no load average on this OS
-        load = 0.0
-    return max(1, min(usable_cpus(), usable_cpus() - round(load)))
-
-
 def work_threads() -> int:
     """Intra-op threads for training and rollout inference (see the module docstring)."""
     user = os.environ.get("OMP_NUM_THREADS", "")
     if user.isdigit() and int(user) > 0:
         return int(user)
-    return free_cpus()
+    return max(1, usable_cpus() // 2)
 
 
 @contextlib.contextmanager
