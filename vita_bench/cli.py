@@ -363,7 +363,7 @@ def cmd_rl(args) -> int:
     from vita_bench.runspec import EvalProtocol
 
     protocol = EvalProtocol(episodes=args.episodes, eval_seed=args.eval_seed, checkpoint="last")
-    run = plan_rl(args.task, args.algo, args.obs, args.seed, parse_overrides(args.set))
+    run = plan_rl(args.task, args.algo, args.obs, args.seed, parse_overrides(args.set), args.residual_over)
     pipeline.check_results(args.results)
     directory = Path(args.run_dir) if args.run_dir else pipeline.run_dir(run.spec, args.runs)
     device = resolve_device(args.device)
@@ -612,6 +612,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a hyperparameter of vita_bench/rl/hyperparams/ALGO.yml (value read as YAML), "
                         "e.g. n_timesteps=1e5")
+    p.add_argument("--residual-over", default=None, metavar="CHECKPOINT",
+                   help="learn a bounded residual over this frozen imitation checkpoint (state obs; "
+                        "applied action clip(base + residual_scale * residual), --set residual_scale=0.1)")
     p.add_argument("--runs", default=DEFAULT_RUNS, help="root of run directories (default ./runs)")
     p.add_argument("--run-dir", default=None, help="run directory (default RUNS/TASK/<run name and id>)")
     p.add_argument("--device", default="cpu", help="cpu (default; SB3's MLP agents are fastest there), cuda or auto")

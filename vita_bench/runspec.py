@@ -23,6 +23,7 @@ from vita_bench.errors import UsageError
 CHECKPOINT_KINDS = ("last", "best", "file")
 PRECISIONS = ("fp32", "bf16", "int8")
 """Inference precisions (see :mod:`vita_bench.policies.precision`); part of the protocol."""
+RL_SOURCES = ("trained", "imported", "residual")
 
 
 def short_hash(value: Any, length: int = 10) -> str:
@@ -66,14 +67,31 @@ class RLSpec:
     """Hash of the training hyperparameters (``vita-bench rl``: the YAML entry after ``--set``)."""
     reward: str = "env"
     """The reward trained on: ``env`` (the task's own) or ``dense`` (:mod:`vita_bench.envs.dense_rewards`)."""
+    base_policy: str = ""
+    """A residual run (source ``residual``): the policy of the frozen base checkpoint it corrects."""
+    base_run_id: str = ""
+    """A residual run: the base checkpoint's run id."""
+    base_sha256: str = ""
+    """A residual run: first 16 hex digits of the base checkpoint file's SHA-256."""
 
     def __post_init__(self) -> None:
-        if self.source not in ("trained", "imported"):
-            raise UsageError(f"unknown RL source {self.source!r}; valid: trained, imported")
+        if self.source not in RL_SOURCES:
+            raise UsageError(f"unknown RL source {self.source!r}; valid: {', '.join(RL_SOURCES)}")
+        if (self.source == "residual") != bool(self.base_run_id):
+            raise UsageError("a residual RL run names its base run, and only a residual run does")
 
     def describe(self) -> str:
         return f"{self.algo} {self.source}" + (f" (file {self.model_sha256})" if self.model_sha256 else "") + \
+            (f" over {self.base_policy} run {self.base_run_id} (file {self.base_sha256})" if self.base_run_id else "") + \
             (f", reward {self.reward}" if self.reward != "env" else "")
+
+    def to_dict(self) -> dict[str, Any]:
+        """The identity; a run without a base keeps the identity (and run_id) it had before residual runs."""
+        out = dataclasses.asdict(self)
+        if not self.base_run_id:
+            for key in ("base_policy", "base_run_id", "base_sha256"):
+                del out[key]
+        return out
 
 
 @dataclass(frozen=True)
@@ -111,6 +129,8 @@ class RunSpec:
         out["overrides"] = [list(pair) for pair in self.overrides]
         if self.rl is None:  # imitation runs keep the identity (and run_id) they had before RL existed
             del out["rl"]
+        else:
+            out["rl"] = self.rl.to_dict()
         return out
 
     @classmethod
@@ -139,14 +159,20 @@ class RunSpec:
 
     @property
     def origin(self) -> str:
-        """What trained the weights: ``imitation``, or the RL algorithm and source (``ppo-trained``)."""
-        return "imitation" if self.rl is None else f"{self.rl.algo}-{self.rl.source}"
+        """What trained the weights: ``imitation``, or the RL algorithm and source (``ppo-trained``;
+        a residual run also names its base)."""
+        if self.rl is None:
+            return "imitation"
+        if self.rl.base_run_id:  # a residual names the base it corrects: sac-residual-over-vita-<run id>
+            return f"{self.rl.algo}-residual-over-{self.rl.base_policy}-{self.rl.base_run_id}"
+        return f"{self.rl.algo}-{self.rl.source}"
 
     @property
     def name(self) -> str:
         """The run directory's name: readable fields, then the run id."""
         if self.rl is not None:
-            return f"{self.policy}-{self.rl.algo}-{self.obs_mode}-seed{self.seed}-{self.run_id}"
+            kind = self.rl.algo + ("-residual" if self.rl.base_run_id else "")
+            return f"{self.policy}-{kind}-{self.obs_mode}-seed{self.seed}-{self.run_id}"
         return f"{self.policy}-{self.obs_mode}-{self.preset or 'paper'}-seed{self.seed}-{self.run_id}"
 
     def differences(self, other: "RunSpec") -> list[str]:

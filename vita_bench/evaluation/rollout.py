@@ -7,7 +7,9 @@ for a new one (receding horizon). By default every episode's chunk is computed a
 batched matrix products round differently from single-row ones (last-bit differences that a
 chaotic simulation can amplify), so only per-episode inference makes the outcome independent of
 ``num_envs``. ``batch_inference=True`` batches the slots that need a chunk at the same step, which
-is faster on a GPU and identical in distribution, not bit for bit.
+is faster on a GPU and identical in distribution, not bit for bit. Each episode also owns a fresh
+memory dict, active during its inference (:mod:`vita_bench.policies.episode_memory`), for policies
+that keep state across steps.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from vita_bench.datasets.observation import policy_observation
 from vita_bench.envs import get_task, make_env
 from vita_bench.envs.processes import worker_start_method
 from vita_bench.errors import UsageError
+from vita_bench.policies import episode_memory
 from vita_bench.policies.noise import episode_generator
 
 
@@ -76,7 +79,8 @@ def run_episodes(
     """Roll out ``predict`` on seeded episodes.
 
     ``predict(obs, generators)`` maps a policy observation batch and one noise generator per row
-    to (B, n_steps, D) actions. ``recorder`` (an :class:`~vita_bench.evaluation.video.EpisodeVideos`)
+    to (B, n_steps, D) actions; it runs with the rows' episode memories active
+    (:func:`vita_bench.policies.episode_memory.row_memories`). ``recorder`` (an :class:`~vita_bench.evaluation.video.EpisodeVideos`)
     records videos; it only reads the environments, so outcomes are the same with or without it.
     """
     if n_episodes < 1:
@@ -92,6 +96,7 @@ def run_episodes(
     slot_episode: list[int | None] = [None] * num_envs
     queues = [deque() for _ in range(num_envs)]
     streams: list = [None] * num_envs
+    memories: list[dict] = [{} for _ in range(num_envs)]
     successes = [False] * n_episodes
     metrics = {m: [0.0] * n_episodes for m in spec.extra_metrics}
     lengths = [0] * n_episodes
@@ -104,6 +109,7 @@ def run_episodes(
                 slot_episode[i] = pending.popleft() if pending else None
                 queues[i].clear()
                 streams[i] = episode_generator(seeds[slot_episode[i]]) if slot_episode[i] is not None else None
+                memories[i] = {}
             ep = slot_episode[i]
             reset_seeds.append(seeds[ep] if ep is not None else idle_seed)
         obs, _ = envs.reset(seed=reset_seeds, options={"reset_mask": mask})
@@ -118,7 +124,9 @@ def run_episodes(
         while any(ep is not None for ep in slot_episode):
             need = [i for i in range(num_envs) if slot_episode[i] is not None and not queues[i]]
             for rows in [need] if batch_inference and need else [[i] for i in need]:
-                chunk = predict(policy_observation(_index(obs, rows), obs_mode, spec.camera), [streams[i] for i in rows])
+                with episode_memory.active([memories[i] for i in rows]):
+                    chunk = predict(policy_observation(_index(obs, rows), obs_mode, spec.camera),
+                                    [streams[i] for i in rows])
                 for row, i in enumerate(rows):
                     queues[i].extend(chunk[row])
             actions = np.stack([queues[i].popleft() if queues[i] else noop for i in range(num_envs)])

@@ -2,7 +2,9 @@
 
 The rl-baselines3-zoo convention: an entry holds ``n_envs``, ``n_timesteps``, ``policy_kwargs``
 and ``normalize`` (``true``, ``false`` or VecNormalize's keyword arguments), vita-bench's ``reward``
-(:mod:`vita_bench.envs.dense_rewards`), and every other key is an argument of the SB3 algorithm.
+(:mod:`vita_bench.envs.dense_rewards`) and ``residual_scale`` (``--residual-over`` runs only: the largest
+correction as a fraction of the action half range, default 0.1), and every other key is an argument
+of the SB3 algorithm.
 ``--set KEY=VALUE`` overrides a key (the value is read as YAML: ``--set gamma=0.98``,
 ``--set "policy_kwargs={net_arch: [64, 64]}"``).
 """
@@ -22,7 +24,7 @@ from vita_bench.rl import RL_ALGOS
 from vita_bench.envs.dense_rewards import REWARDS
 from vita_bench.runspec import short_hash
 
-META_KEYS = ("n_envs", "n_timesteps", "policy_kwargs", "normalize", "reward")
+META_KEYS = ("n_envs", "n_timesteps", "policy_kwargs", "normalize", "reward", "residual_scale")
 POLICY_KWARGS = ("net_arch", "activation_fn", "log_std_init", "ortho_init", "n_critics")
 
 
@@ -113,6 +115,9 @@ def check(algo: str, task: str, values: dict[str, Any]) -> None:
     for key in ("n_envs", "n_timesteps"):
         if not isinstance(values.get(key, 1), (int, float)) or float(values.get(key, 1)) < 1:
             raise UsageError(f"bad value {values.get(key)!r} for {key}: expected a number >= 1")
+    scale = values.get("residual_scale", 0.1)
+    if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not 0 <= scale <= 2:
+        raise UsageError(f"bad value {scale!r} for residual_scale: expected a number in [0, 2]")
     if values.get("reward", "env") not in REWARDS:
         raise UsageError(f"bad value {values['reward']!r} for reward; valid values: {', '.join(REWARDS)}")
     normalize = values.get("normalize", False)

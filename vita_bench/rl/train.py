@@ -5,6 +5,11 @@ A run is named like any other (:class:`~vita_bench.runspec.RunSpec` with an
 lives in ``runs/<task>/<run name>/``: SB3's ``model.zip`` and ``vecnormalize.pkl``, SB3's learning
 curve ``progress.csv``, and ``last.pt``, the model as a checkpoint of the ``sb3`` policy, which
 ``vita-bench eval`` and the leaderboard read like any other.
+
+``residual_over`` (``--residual-over CHECKPOINT``) trains a residual over a frozen imitation policy
+instead (:mod:`vita_bench.rl.residual`): the run's RLSpec names the base (policy, run id, file
+SHA-256), the residual sees observations its base normalized (so no VecNormalize), and ``last.pt``
+holds the base's weights with the residual's.
 """
 
 from __future__ import annotations
@@ -20,7 +25,8 @@ import numpy as np
 import torch
 
 from vita_bench.datasets.observation import check_obs_mode
-from vita_bench.envs import get_task
+from vita_bench.envs import get_task, make_env
+from vita_bench.envs.dense_rewards import shape_reward
 from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write
 from vita_bench.policies.config import canonical_overrides
@@ -29,6 +35,7 @@ from vita_bench.rl.sb3.importing import VECNORMALIZE_FILE, import_sb3_model
 from vita_bench.rl.sb3.modeling import algorithm_class
 from vita_bench.progress import progress_bar
 from vita_bench.rl.hyperparams import Hyperparameters, resolve
+from vita_bench.rl.residual import BaseCheckpoint, ResidualEnv, load_base
 from vita_bench.runspec import RLSpec, RunSpec
 from vita_bench.training.checkpoint import Checkpoint
 from vita_bench.wrappers import make_sb3_env
@@ -42,7 +49,9 @@ class RLRun:
     spec: RunSpec
     hyperparameters: Hyperparameters
     config: SB3Config
-    """The ``sb3`` policy config the trained model will have."""
+    """The ``sb3`` policy config the trained model will have (without its base)."""
+    base: BaseCheckpoint | None = None
+    """A residual run's frozen base."""
 
 
 @dataclass
@@ -58,23 +67,34 @@ def _default(algo: str, name: str):
 
 
 def plan_rl(task: str, algo: str, obs_mode: str = "state", seed: int = 0,
-            overrides: dict[str, str] | None = None) -> RLRun:
-    """Validate an RL run (task, algorithm, hyperparameters) and name it."""
+            overrides: dict[str, str] | None = None, residual_over: str | Path | None = None) -> RLRun:
+    """Validate an RL run (task, algorithm, hyperparameters, the base of a residual) and name it."""
     get_task(task)
     check_obs_mode(obs_mode)
+    overrides = dict(overrides or {})
+    base = None
+    if residual_over is not None:
+        base = load_base(residual_over, task, obs_mode)
+        overrides.setdefault("normalize", "false")
+    elif "residual_scale" in overrides:
+        raise UsageError("residual_scale is a hyperparameter of residual runs; give --residual-over CHECKPOINT")
     hp = resolve(algo, task, overrides)
-    kwargs = hp.values.get("policy_kwargs") or {}
     normalize = hp.normalize
+    if base is not None and normalize is not None:
+        raise UsageError("a residual sees observations its base normalized: normalize must be false")
+    kwargs = hp.values.get("policy_kwargs") or {}
     config = SB3Config(
         algo=algo, net_arch=json.dumps(kwargs["net_arch"]) if "net_arch" in kwargs else "",
         activation=kwargs.get("activation_fn", ""),
         clip_obs=float(normalize.get("clip_obs", 10.0)) if normalize is not None and normalize.get("norm_obs", True)
-        else None)
+        else None, residual_scale=float(hp.values.get("residual_scale", SB3Config.residual_scale)))
+    rl = RLSpec(algo=algo, source="trained", hyperparameters=hp.identity, reward=hp.reward) if base is None else \
+        RLSpec(algo=algo, source="residual", hyperparameters=hp.identity, reward=hp.reward,
+               base_policy=base.checkpoint.run.policy, base_run_id=base.checkpoint.run.run_id, base_sha256=base.sha256)
     spec = RunSpec(task=task, policy="sb3", variant="default", obs_mode=obs_mode, preset=None,
                    overrides=canonical_overrides(SB3Config, None, config), seed=seed, steps=hp.n_timesteps,
-                   batch_size=int(hp.values.get("batch_size", _default(algo, "batch_size"))), demos=None,
-                   rl=RLSpec(algo=algo, source="trained", hyperparameters=hp.identity, reward=hp.reward))
-    return RLRun(spec, hp, config)
+                   batch_size=int(hp.values.get("batch_size", _default(algo, "batch_size"))), demos=None, rl=rl)
+    return RLRun(spec, hp, config, base)
 
 
 def _progress_callback(total: int, desc: str, enabled: bool):
@@ -106,8 +126,14 @@ def make_training_env(run: RLRun):
     from stable_baselines3.common.vec_env import VecNormalize
 
     spec, hp = run.spec, run.hyperparameters
-    venv = make_vec_env(lambda: make_sb3_env(spec.task, spec.obs_mode, reward=hp.reward), n_envs=hp.n_envs,
-                        seed=spec.seed, monitor_kwargs={"info_keywords": ("is_success",)})
+    if run.base is None:
+        def make():
+            return make_sb3_env(spec.task, spec.obs_mode, reward=hp.reward)
+    else:
+        def make():
+            raw = shape_reward(make_env(spec.task, render_pixels=False), spec.task, hp.reward)
+            return ResidualEnv(raw, run.base.residual_base(), run.config.residual_scale)
+    venv = make_vec_env(make, n_envs=hp.n_envs, seed=spec.seed, monitor_kwargs={"info_keywords": ("is_success",)})
     if hp.normalize is None:
         return venv
     kwargs = {"gamma": hp.values.get("gamma", _default(spec.rl.algo, "gamma")), **hp.normalize}
@@ -161,5 +187,7 @@ def train_rl(run: RLRun, directory: str | Path, device: torch.device = torch.dev
     if hp.normalize is not None:
         statistics = atomic_write(directory / VECNORMALIZE_FILE, lambda tmp: venv.save(str(tmp)))
     venv.close()
-    ckpt = import_sb3_model(model_path, spec.task, spec.rl.algo, spec.obs_mode, statistics, run=spec)
+    residual = None if run.base is None else (
+        run.base.checkpoint.build_runner(), run.base.description(), run.config.residual_scale)
+    ckpt = import_sb3_model(model_path, spec.task, spec.rl.algo, spec.obs_mode, statistics, run=spec, residual=residual)
     return RLResult(ckpt.save(directory / "last.pt"), True, seconds)

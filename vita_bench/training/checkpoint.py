@@ -116,17 +116,22 @@ class Checkpoint:
             return self.ema["model"]
         return self.model
 
-    def build_runner(self, use_ema: bool = True) -> PolicyRunner:
-        """The checkpoint's policy with its weights (EMA weights when present and ``use_ema``)."""
+    def untrained_runner(self) -> PolicyRunner:
+        """The checkpoint's policy, config and statistics, with freshly initialized weights."""
         where = f"checkpoint {getattr(self, 'path', '(in memory)')}"
         policy_class = load_policy_class(self.run.policy)
         config = config_from_dict(policy_class.config_class, self.config, where)
         spec = make_policy_spec(self.run.task, self.run.obs_mode, policy_class)
         try:
-            runner = PolicyRunner(policy_class(config, spec), self.stats)
+            return PolicyRunner(policy_class(config, spec), self.stats)
         except (KeyError, TypeError, ValueError) as exc:
             raise UsageError(f"{where} has malformed normalization stats for task {self.run.task!r} "
                              f"({type(exc).__name__}: {exc})") from exc
+
+    def build_runner(self, use_ema: bool = True) -> PolicyRunner:
+        """The checkpoint's policy with its weights (EMA weights when present and ``use_ema``)."""
+        where = f"checkpoint {getattr(self, 'path', '(in memory)')}"
+        runner = self.untrained_runner()
         try:
             runner.load_state_dict(self.weights(use_ema))
         except (RuntimeError, KeyError, TypeError) as exc:

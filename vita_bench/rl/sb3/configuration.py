@@ -7,6 +7,7 @@ and activation, and VecNormalize's observation clip.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 
@@ -27,6 +28,12 @@ class SB3Config(PolicyConfig):
     """SB3's ``activation_fn`` by name; empty: the algorithm's default (tanh for PPO/A2C, ReLU otherwise)."""
     clip_obs: float | None = None
     """VecNormalize's clip of normalized observations; ``None`` without VecNormalize."""
+    residual_scale: float = 0.1
+    """Residual mode: the largest correction, as a fraction of each action's half range."""
+    base: str = ""
+    """Residual mode: the frozen base policy the actor corrects, as JSON
+    (:func:`vita_bench.rl.sb3.residual.base_description`); empty: the actor acts alone. Its
+    identity is the run's ``rl.base_run_id``, so it is left out of the run's overrides."""
 
     def validate(self) -> None:
         super().validate()
@@ -35,6 +42,8 @@ class SB3Config(PolicyConfig):
             check_choice(self, "activation", ACTIVATIONS)
         if self.clip_obs is not None:
             check_positive(self, "clip_obs")
+        if not isinstance(self.residual_scale, (int, float)) or not 0 <= self.residual_scale <= 2:
+            raise UsageError(f"bad value {self.residual_scale!r} for residual_scale: expected a number in [0, 2]")
         if self.net_arch:
             try:
                 arch = json.loads(self.net_arch)
@@ -46,3 +55,11 @@ class SB3Config(PolicyConfig):
     @property
     def on_policy(self) -> bool:
         return self.algo in ("ppo", "a2c")
+
+    @property
+    def residual(self) -> bool:
+        return bool(self.base)
+
+    def identity(self) -> "SB3Config":
+        """The config as the run's overrides name it (the base is named by the run's RLSpec instead)."""
+        return dataclasses.replace(self, base="")

@@ -87,8 +87,8 @@ def _architecture(model, algo: str, path: Path) -> dict[str, str]:
     return out
 
 
-def _check_spaces(model, spec, path: Path) -> None:
-    expected = observation_space(spec)
+def _check_spaces(model, spec, path: Path, residual: bool = False) -> None:
+    expected = observation_space(spec, residual)
     got = model.observation_space
     if type(got) is not type(expected) or (
             got.shape != expected.shape if spec.obs_mode == "state"
@@ -157,12 +157,28 @@ def find_vecnormalize(model_path: Path, named: str | Path | None) -> Path | None
     return beside if beside.is_file() else None
 
 
+def identity_stats(size: int) -> dict[str, list[float]]:
+    """Statistics under which the ``min_max`` normalizer leaves values exactly as they are."""
+    half = [1.0 - EPS / 2] * size  # the normalizer divides by the half range + EPS / 2, which is then 1
+    return {"mean": [0.0] * size, "std": half, "min": [-h for h in half], "max": half}
+
+
+def _residual_stats(task: str) -> dict:
+    """A residual acts on raw states and returns raw actions: its base normalizes for itself."""
+    t = get_task(task)
+    return {"agent_pos": identity_stats(t.state_dim), "environment_state": identity_stats(t.env_state_dim),
+            "action": identity_stats(t.action_dim)}
+
+
 def import_sb3_model(model_path: str | Path, task: str, algo: str, obs_mode: str | None = None,
-                     vecnormalize: str | Path | None = None, run: RunSpec | None = None) -> Checkpoint:
+                     vecnormalize: str | Path | None = None, run: RunSpec | None = None,
+                     residual: tuple | None = None) -> Checkpoint:
     """An SB3 model file as a checkpoint of the ``sb3`` policy (for ``task``; obs mode read from the model).
 
     ``run``: the identity of the run that trained the model (``vita-bench rl``); by default the model
-    counts as imported, named by the SHA-256 of its file(s).
+    counts as imported, named by the SHA-256 of its file(s). ``residual``: ``(base runner, base
+    description, scale)`` when the model is a residual over a frozen base
+    (:mod:`vita_bench.rl.sb3.residual`); the checkpoint then holds the base's weights too.
     """
     model_path = Path(model_path)
     get_task(task)
@@ -172,14 +188,21 @@ def import_sb3_model(model_path: str | Path, task: str, algo: str, obs_mode: str
     if obs_mode is not None and obs_mode != held:
         raise UsageError(f"{model_path} is a {held}-observation model; --obs {obs_mode} contradicts it")
     spec = make_policy_spec(task, held, SB3Policy)
-    _check_spaces(model, spec, model_path)
-    vn_path = find_vecnormalize(model_path, vecnormalize)
-    stats, clip = _stats(task, held, load_vecnormalize(vn_path) if vn_path else None, vn_path)
-    config = SB3Config(**_architecture(model, algo, model_path), clip_obs=clip)
+    _check_spaces(model, spec, model_path, residual is not None)
+    if residual is None:
+        vn_path = find_vecnormalize(model_path, vecnormalize)
+        stats, clip = _stats(task, held, load_vecnormalize(vn_path) if vn_path else None, vn_path)
+        config = SB3Config(**_architecture(model, algo, model_path), clip_obs=clip)
+    else:
+        base_runner, description, scale = residual
+        vn_path, stats = None, _residual_stats(task)
+        config = SB3Config(**_architecture(model, algo, model_path), residual_scale=scale, base=description)
     policy = SB3Policy(config, spec)
     policy.copy_from(model.policy)
+    if residual is not None:
+        policy.base.runner.load_state_dict(base_runner.state_dict())
     runner = PolicyRunner(policy, stats)
-    overrides = canonical_overrides(SB3Config, None, config)
+    overrides = canonical_overrides(SB3Config, None, config.identity())
     if run is None:
         files = [model_path] + ([vn_path] if vn_path else [])
         run = RunSpec(task=task, policy="sb3", variant="default", obs_mode=held, preset=None, overrides=overrides,

@@ -19,8 +19,10 @@ from torch import nn
 
 from vita_bench.envs import get_task
 from vita_bench.errors import UsageError
+from vita_bench.policies import episode_memory, noise
 from vita_bench.policies.base import Policy, PolicySpec
 from vita_bench.rl.sb3.configuration import SB3Config
+from vita_bench.rl.sb3.residual import ResidualBase
 from vita_bench.wrappers import image_keys
 
 ACTIVATION_MODULES = {"tanh": nn.Tanh, "relu": nn.ReLU, "elu": nn.ELU, "leaky_relu": nn.LeakyReLU,
@@ -34,10 +36,10 @@ def algorithm_class(algo: str):
     return getattr(stable_baselines3, algo.upper())
 
 
-def observation_space(spec: PolicySpec) -> spaces.Space:
+def observation_space(spec: PolicySpec, residual: bool = False) -> spaces.Space:
     """The space an SB3 model sees through :func:`vita_bench.wrappers.make_sb3_env` (images channel-first,
-    as SB3 transposes them)."""
-    state = spaces.Box(-np.inf, np.inf, (spec.state_dim,), np.float32)
+    as SB3 transposes them); a residual also sees the base action (:mod:`vita_bench.rl.sb3.residual`)."""
+    state = spaces.Box(-np.inf, np.inf, (spec.state_dim + (spec.action_dim if residual else 0),), np.float32)
     if spec.obs_mode == "state":
         return state
     state_key, image_key = image_keys(get_task(spec.task).camera)
@@ -55,7 +57,7 @@ def build_sb3_policy(config: SB3Config, spec: PolicySpec):
     policy_class = algorithm_class(config.algo).policy_aliases[alias]
     actions = spaces.Box(-1.0, 1.0, (spec.action_dim,), np.float32)
     try:
-        return policy_class(observation_space(spec), actions, lambda _: 0.0, **kwargs)
+        return policy_class(observation_space(spec, config.residual), actions, lambda _: 0.0, **kwargs)
     except (TypeError, ValueError, KeyError) as exc:
         raise UsageError(f"SB3 {config.algo} policy cannot be built with net_arch={config.net_arch!r}, "
                          f"activation={config.activation!r} ({type(exc).__name__}: {exc})") from exc
@@ -73,7 +75,13 @@ def acting_parts(sb3_policy, algo: str) -> dict[str, nn.Module]:
 
 
 class SB3Policy(Policy):
-    """A Stable-Baselines3 model (PPO, A2C, SAC, TD3, DDPG), imported from its file; one action per step."""
+    """A Stable-Baselines3 model (PPO, A2C, SAC, TD3, DDPG), imported from its file; one action per step.
+
+    Residual mode (``config.base`` set, ``vita-bench rl --residual-over``): the actor corrects a frozen
+    chunk policy held as ``self.base`` (:class:`~vita_bench.rl.sb3.residual.ResidualBase`), whose
+    action queue lives in each evaluation episode's memory; observations and actions are then raw
+    (identity statistics) and the base normalizes for itself.
+    """
 
     name = "sb3"
     config_class = SB3Config
@@ -95,6 +103,14 @@ class SB3Policy(Policy):
         self.action_net = parts["action_net"]
         if spec.obs_mode == "image":
             self.state_key, self.image_key = image_keys(get_task(spec.task).camera)
+        self.base = None
+        if config.residual:
+            if spec.obs_mode != "state":
+                raise UsageError("a residual SB3 policy acts on state observations; use obs_mode state")
+            self.base = ResidualBase.from_description(config.base)
+            if self.base.action_dim != spec.action_dim:
+                raise UsageError(f"the residual's base acts in {self.base.action_dim} dimensions, task "
+                                 f"{spec.task!r} in {spec.action_dim}")
 
     def copy_from(self, sb3_policy) -> None:
         """Take the weights of a trained SB3 policy of this architecture."""
@@ -108,6 +124,10 @@ class SB3Policy(Policy):
         from stable_baselines3.common.preprocessing import preprocess_obs
 
         state = obs["state"]
+        if self.base is not None:
+            memories, streams = episode_memory.row_memories(len(state)), noise.row_generators(len(state))
+            base_action = self.base.next_actions(state, memories, streams)
+            return self.features_extractor(self.base.residual_input(state, base_action)), base_action
         if self.config.clip_obs is not None:
             state = state.clamp(-self.config.clip_obs, self.config.clip_obs)
         if self.spec.obs_mode == "state":
@@ -117,11 +137,15 @@ class SB3Policy(Policy):
         return self.features_extractor(preprocess_obs(sb3_obs, self.sb3_observation_space, self.normalize_images))
 
     def predict_from_features(self, features):
+        if self.base is not None:
+            features, base_action = features
         action = self.action_net(self.latent(features))
         if self.config.algo == "sac":
             action = torch.tanh(action)
         elif self.config.on_policy:  # a Gaussian's mean, clipped to the bounds as SB3's predict does
             action = action.clamp(-1.0, 1.0)
+        if self.base is not None:
+            action = self.base.apply(base_action, action, self.config.residual_scale)
         return action.unsqueeze(1)
 
     @classmethod

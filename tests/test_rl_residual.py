@@ -1,0 +1,112 @@
+"""`vita-bench rl --residual-over`: a residual SAC over a frozen tiny VITA trains, saves a checkpoint
+naming its base, evaluates like any policy, and with scale 0 acts exactly as its base."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+import torch
+from cli_helpers import one_error_line, vita_state
+
+from vita_bench.cli import main
+from vita_bench.envs import make_env
+from vita_bench.evaluation.rollout import run_episodes
+from vita_bench.rl.residual import ResidualEnv, load_base
+from vita_bench.training.checkpoint import Checkpoint
+
+QUICK = ["--episodes", "1", "--envs", "1", "--vectorization", "sync", "--quiet"]
+TINY_SAC = ["--set", "n_timesteps=64", "--set", "learning_starts=32", "--set", "batch_size=16",
+            "--set", "buffer_size=1000", "--set", "policy_kwargs={net_arch: [16]}"]
+
+
+@pytest.fixture(scope="module")
+def base_checkpoint(tmp_path_factory, pusht_store_path):
+    runs = tmp_path_factory.mktemp("runs")
+    assert main(["train", *vita_state(pusht_store_path, 2), "--runs", str(runs), "--eval-every", "0"]) == 0
+    return next(runs.glob("PushT/vita-*/last.pt"))
+
+
+@pytest.fixture(scope="module")
+def residual_run(tmp_path_factory, base_checkpoint):
+    """A residual SAC trained 64 steps over the base, its directory and results store."""
+    root = tmp_path_factory.mktemp("residual")
+    results = root / "results.csv"
+    assert main(["rl", "--algo", "sac", "--task", "PushT", "--residual-over", str(base_checkpoint), *TINY_SAC,
+                 "--runs", str(root / "runs"), "--results", str(results), *QUICK]) == 0
+    return next((root / "runs").glob("PushT/sb3-sac-residual-state-seed0-*")), results
+
+
+def test_residual_sac_trains_saves_and_evaluates_naming_its_base(residual_run, base_checkpoint, capsys):
+    directory, results = residual_run
+    assert {p.name for p in directory.iterdir()} >= {"model.zip", "progress.csv", "last.pt"}
+    assert not (directory / "vecnormalize.pkl").exists()  # the base normalizes the residual's input
+    base = Checkpoint.load(base_checkpoint).run
+    ckpt = Checkpoint.load(directory / "last.pt")
+    rl = ckpt.run.rl
+    assert (rl.source, rl.base_policy, rl.base_run_id) == ("residual", "vita", base.run_id)
+    assert len(rl.base_sha256) == 16 and ckpt.config["residual_scale"] == 0.1 and ckpt.config["base"]
+    assert all("base" not in key for key, _ in ckpt.run.overrides)
+    capsys.readouterr()
+    assert main(["eval", "--checkpoint", str(directory / "last.pt"), "--results", str(results), *QUICK]) == 0
+    rows = pd.read_csv(results)
+    assert rows.origin.tolist() == [f"sac-residual-over-vita-{base.run_id}"] * 2
+    assert rows.run_id.tolist() == [ckpt.run.run_id] * 2 and rows.episodes.tolist() == [1, 1]
+
+
+def _outcomes(result):
+    return result.successes, result.lengths, result.metrics
+
+
+def test_a_zero_scale_residual_acts_exactly_as_its_base(residual_run, base_checkpoint):
+    """Scale 0: the same episodes as the base alone, for any worker count, in evaluation and in the
+    training environment (the base's queue and noise run as at evaluation)."""
+    ckpt = Checkpoint.load(residual_run[0] / "last.pt")
+    ckpt.config = {**ckpt.config, "residual_scale": 0.0}
+    residual = ckpt.build_runner()
+    base = Checkpoint.load(base_checkpoint).build_runner()
+    seed, episodes = 11, 2
+    alone = run_episodes(base.predict_actions, "PushT", "state", episodes, seed, 1, "sync", progress=False)
+    for envs in (1, 2):
+        corrected = run_episodes(residual.predict_actions, "PushT", "state", episodes, seed, envs, "sync",
+                                 progress=False)
+        assert _outcomes(corrected) == _outcomes(alone)
+    env = ResidualEnv(make_env("PushT", render_pixels=False), load_base(base_checkpoint, "PushT", "state")
+                      .residual_base(), scale=0.0)
+    rng = np.random.default_rng(0)
+    env.reset(seed=seed)
+    steps, done, success = 0, False, False
+    while not done:
+        _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+        steps, done, success = steps + 1, terminated or truncated, success or bool(info["is_success"])
+    assert (steps, success) == (alone.lengths[0], alone.successes[0])
+
+
+def test_a_residual_moves_the_action_by_at_most_its_scale_within_the_bounds(residual_run):
+    base = Checkpoint.load(residual_run[0] / "last.pt").build_runner().policy.base
+    low, high = base.low, base.high
+    centre, half = (high + low) / 2, (high - low) / 2
+    for residual in (torch.ones(1, 2), -torch.ones(1, 2), torch.tensor([[0.5, -0.25]])):
+        assert torch.allclose(base.apply(centre[None], residual, 0.1), centre + 0.1 * half * residual)
+        at_edge = base.apply(high[None], torch.ones(1, 2), 0.1)  # pushed past the bound: clipped to it
+        assert torch.equal(at_edge, high[None])
+
+
+@pytest.mark.parametrize("make_bad, message", [
+    (lambda tmp: tmp / "missing.pt", "--residual-over: checkpoint"),
+    (lambda tmp: (tmp / "junk.pt").write_text("not a checkpoint") and tmp / "junk.pt", "--residual-over: checkpoint"),
+])
+def test_a_bad_base_is_one_line(workdir, capsys, make_bad, message):
+    bad = make_bad(workdir)
+    assert main(["rl", "--algo", "sac", "--task", "PushT", "--residual-over", str(bad), *TINY_SAC, *QUICK]) == 2
+    assert message in one_error_line(capsys)
+
+
+def test_residual_input_errors_are_one_line(workdir, capsys, residual_run, base_checkpoint):
+    assert main(["rl", "--algo", "sac", "--task", "PushT", "--set", "residual_scale=0.2", *QUICK]) == 2
+    assert "give --residual-over" in one_error_line(capsys)
+    assert main(["rl", "--algo", "sac", "--task", "CloseBox", "--residual-over", str(base_checkpoint), *QUICK]) == 2
+    assert "is a PushT policy" in one_error_line(capsys)
+    assert main(["rl", "--algo", "sac", "--task", "PushT", "--residual-over",
+                 str(residual_run[0] / "last.pt"), *QUICK]) == 2
+    assert "corrects an imitation policy" in one_error_line(capsys)
