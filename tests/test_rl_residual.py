@@ -3,6 +3,7 @@ naming its base, evaluates like any policy, and with scale 0 acts exactly as its
 
 from __future__ import annotations
 
+import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
@@ -12,6 +13,7 @@ from cli_helpers import one_error_line, vita_state
 from vita_bench.cli import main
 from vita_bench.envs import make_env
 from vita_bench.evaluation.rollout import run_episodes
+from vita_bench.policies import episode_memory
 from vita_bench.rl.residual import ResidualEnv, load_base
 from vita_bench.training.checkpoint import Checkpoint
 
@@ -54,32 +56,53 @@ def test_residual_sac_trains_saves_and_evaluates_naming_its_base(residual_run, b
     assert rows.run_id.tolist() == [ckpt.run.run_id] * 2 and rows.episodes.tolist() == [1, 1]
 
 
-def _outcomes(result):
-    return result.successes, result.lengths, result.metrics
+class ExecutedActions(gym.Wrapper):
+    """Records the actions an environment is stepped with."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.actions = []
+
+    def step(self, action):
+        self.actions.append(np.asarray(action))
+        return self.env.step(action)
+
+
+def logged(predict, logs: list):
+    """``predict`` that also appends each episode's actions to its own list in ``logs`` (in start order)."""
+    def run(obs, generators):
+        chunk = predict(obs, generators)
+        memory = episode_memory.row_memories(1)[0]
+        if "test_log" not in memory:
+            memory["test_log"] = []
+            logs.append(memory["test_log"])
+        memory["test_log"].extend(chunk[0])
+        return chunk
+    return run
 
 
 def test_a_zero_scale_residual_acts_exactly_as_its_base(residual_run, base_checkpoint):
-    """Scale 0: the same episodes as the base alone, for any worker count, in evaluation and in the
-    training environment (the base's queue and noise run as at evaluation)."""
+    """Scale 0: the base's very actions, for any worker count, in evaluation and in the training
+    environment (the base's queue and noise run as at evaluation)."""
     ckpt = Checkpoint.load(residual_run[0] / "last.pt")
     ckpt.config = {**ckpt.config, "residual_scale": 0.0}
     residual = ckpt.build_runner()
     base = Checkpoint.load(base_checkpoint).build_runner()
-    seed, episodes = 11, 2
-    alone = run_episodes(base.predict_actions, "PushT", "state", episodes, seed, 1, "sync", progress=False)
-    for envs in (1, 2):
-        corrected = run_episodes(residual.predict_actions, "PushT", "state", episodes, seed, envs, "sync",
-                                 progress=False)
-        assert _outcomes(corrected) == _outcomes(alone)
-    env = ResidualEnv(make_env("PushT", render_pixels=False), load_base(base_checkpoint, "PushT", "state")
-                      .residual_base(), scale=0.0)
+    seed, episodes, alone, corrected = 11, 2, [], []
+    result = run_episodes(logged(base.predict_actions, alone), "PushT", "state", episodes, seed, 1, "sync",
+                          progress=False)
+    assert result.lengths[0] > base.spec.n_action_steps > 1  # the queue is exercised
+    run_episodes(logged(residual.predict_actions, corrected), "PushT", "state", episodes, seed, 2, "sync",
+                 progress=False)
+    for k, length in enumerate(result.lengths):  # the base's last chunk may reach past the episode's end
+        assert len(corrected[k]) == length and np.array_equal(np.stack(corrected[k]), np.stack(alone[k][:length]))
+    env = ExecutedActions(make_env("PushT", render_pixels=False))
+    training = ResidualEnv(env, load_base(base_checkpoint, "PushT", "state").residual_base(), scale=0.0)
+    training.reset(seed=seed)
     rng = np.random.default_rng(0)
-    env.reset(seed=seed)
-    steps, done, success = 0, False, False
-    while not done:
-        _, _, terminated, truncated, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
-        steps, done, success = steps + 1, terminated or truncated, success or bool(info["is_success"])
-    assert (steps, success) == (alone.lengths[0], alone.successes[0])
+    for _ in range(3 * base.spec.n_action_steps):
+        training.step(rng.uniform(-1, 1, 2).astype(np.float32))
+    assert np.array_equal(np.stack(env.actions), np.stack(alone[0][:len(env.actions)]))
 
 
 def test_a_residual_moves_the_action_by_at_most_its_scale_within_the_bounds(residual_run):
