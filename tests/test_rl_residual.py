@@ -54,6 +54,9 @@ def test_residual_sac_trains_saves_and_evaluates_naming_its_base(residual_run, b
     rows = pd.read_csv(results)
     assert rows.origin.tolist() == [f"sac-residual-over-vita-{base.run_id}"] * 2
     assert rows.run_id.tolist() == [ckpt.run.run_id] * 2 and rows.episodes.tolist() == [1, 1]
+    board = results.with_name("leaderboard.csv")
+    assert main(["leaderboard", "--results", str(results), "--out", str(board)]) == 0
+    assert set(pd.read_csv(board).origin) == {f"sac-residual-over-vita-{base.run_id}"}
 
 
 class ExecutedActions(gym.Wrapper):
