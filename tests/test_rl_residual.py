@@ -10,6 +10,7 @@ import pytest
 import torch
 from cli_helpers import one_error_line, vita_state
 
+import vita_bench
 from vita_bench.cli import main
 from vita_bench.envs import make_env
 from vita_bench.evaluation.rollout import run_episodes
@@ -84,9 +85,9 @@ def logged(predict, logs: list):
     return run
 
 
-def test_a_zero_scale_residual_acts_exactly_as_its_base(residual_run, base_checkpoint):
-    """Scale 0: the base's very actions, for any worker count, in evaluation and in the training
-    environment (the base's queue and noise run as at evaluation)."""
+def test_a_zero_scale_residual_acts_exactly_as_its_base(residual_run, base_checkpoint, tmp_path):
+    """Scale 0: the base's very actions, for any worker count, in evaluation, in the training
+    environment and through load_policy (the base's queue and noise run as at evaluation)."""
     ckpt = Checkpoint.load(residual_run[0] / "last.pt")
     ckpt.config = {**ckpt.config, "residual_scale": 0.0}
     residual = ckpt.build_runner()
@@ -106,6 +107,19 @@ def test_a_zero_scale_residual_acts_exactly_as_its_base(residual_run, base_check
     for _ in range(3 * base.spec.n_action_steps):
         training.step(rng.uniform(-1, 1, 2).astype(np.float32))
     assert np.array_equal(np.stack(env.actions), np.stack(alone[0][:len(env.actions)]))
+    # vita_bench.load_policy keeps the base's queue in its per-environment episode memory too
+    zero = ckpt.save(tmp_path / "zero.pt")
+    sequences = []
+    for path in (base_checkpoint, zero):
+        policy, env = vita_bench.load_policy(path), make_env("PushT", render_pixels=False)
+        obs, _ = env.reset(seed=seed)
+        torch.manual_seed(0)  # load_policy draws inference noise from torch's global generator
+        actions = []
+        for _ in range(2 * base.spec.n_action_steps):
+            actions.append(policy.predict(obs)[0])
+            obs, *_ = env.step(actions[-1])
+        sequences.append(np.stack(actions))
+    assert np.array_equal(*sequences)
 
 
 def test_a_residual_moves_the_action_by_at_most_its_scale_within_the_bounds(residual_run):
@@ -118,14 +132,13 @@ def test_a_residual_moves_the_action_by_at_most_its_scale_within_the_bounds(resi
         assert torch.equal(at_edge, high[None])
 
 
-@pytest.mark.parametrize("make_bad, message", [
-    (lambda tmp: tmp / "missing.pt", "--residual-over: checkpoint"),
-    (lambda tmp: (tmp / "junk.pt").write_text("not a checkpoint") and tmp / "junk.pt", "--residual-over: checkpoint"),
-])
-def test_a_bad_base_is_one_line(workdir, capsys, make_bad, message):
-    bad = make_bad(workdir)
+@pytest.mark.parametrize("content", [None, "not a checkpoint"])
+def test_a_bad_base_is_one_line(workdir, capsys, content):
+    bad = workdir / "base.pt"
+    if content is not None:
+        bad.write_text(content)
     assert main(["rl", "--algo", "sac", "--task", "PushT", "--residual-over", str(bad), *TINY_SAC, *QUICK]) == 2
-    assert message in one_error_line(capsys)
+    assert "--residual-over: checkpoint" in one_error_line(capsys)
 
 
 def test_residual_input_errors_are_one_line(workdir, capsys, residual_run, base_checkpoint):

@@ -28,6 +28,7 @@ import numpy as np
 from vita_bench.datasets.observation import policy_observation
 from vita_bench.envs import get_task
 from vita_bench.errors import UsageError
+from vita_bench.policies import episode_memory
 from vita_bench.wrappers import pixels_key
 
 
@@ -39,10 +40,12 @@ class CheckpointPredictor:
         self.task, self.obs_mode = task, obs_mode
         self.camera = get_task(task).camera
         self._queues: list[deque] = []
+        self._memories: list[dict] = []
+        """One episode memory per environment (:mod:`vita_bench.policies.episode_memory`), as in evaluation."""
 
     def reset(self) -> None:
         """Forget every queued action (call at the start of each episode when not passing ``episode_start``)."""
-        self._queues = []
+        self._queues, self._memories = [], []
 
     def _policy_observation(self, obs: Any) -> tuple[dict[str, np.ndarray], bool]:
         """Raw, flattened (:class:`~vita_bench.wrappers.FlattenPixels`) or state-vector observations ->
@@ -68,19 +71,22 @@ class CheckpointPredictor:
         """Next action per environment, ``(B, action_dim)`` (``(action_dim,)`` for one unbatched
         observation), and ``state`` unchanged (the queues live here).
 
-        ``episode_start[i]`` clears environment i's queue. ``deterministic`` has no effect: each policy
+        ``episode_start[i]`` clears environment i's queue and episode memory (a residual policy's
+        base queue lives there). ``deterministic`` has no effect: each policy
         acts as it does in evaluation (a stochastic one draws its inference noise).
         """
         batch, single = self._policy_observation(observation)
         n = len(batch["state"])
         if len(self._queues) != n:
-            self._queues = [deque() for _ in range(n)]
+            self._queues, self._memories = [deque() for _ in range(n)], [{} for _ in range(n)]
         if episode_start is not None:
             for i in np.flatnonzero(np.asarray(episode_start, dtype=bool)):
                 self._queues[i].clear()
+                self._memories[i] = {}
         need = [i for i in range(n) if not self._queues[i]]
         if need:
-            chunks = self.runner.predict_actions({k: v[need] for k, v in batch.items()})
+            with episode_memory.active([self._memories[i] for i in need]):
+                chunks = self.runner.predict_actions({k: v[need] for k, v in batch.items()})
             for row, i in enumerate(need):
                 self._queues[i].extend(chunks[row])
         actions = np.stack([self._queues[i].popleft() for i in range(n)]).astype(np.float32)
