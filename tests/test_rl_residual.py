@@ -149,3 +149,20 @@ def test_residual_input_errors_are_one_line(workdir, capsys, residual_run, base_
     assert main(["rl", "--algo", "sac", "--task", "PushT", "--residual-over",
                  str(residual_run[0] / "last.pt"), *QUICK]) == 2
     assert "corrects an imitation policy" in one_error_line(capsys)
+
+
+def test_periodic_checkpoints_are_saved_and_change_nothing(workdir):
+    """checkpoint_every: evaluable checkpoints along the way, the same run (identity and weights)."""
+    sac = ["rl", "--algo", "sac", "--task", "PushT", *TINY_SAC, *QUICK]
+    assert main([*sac, "--run-dir", "plain"]) == 0
+    assert main([*sac, "--set", "checkpoint_every=32", "--run-dir", "saving"]) == 0
+    steps = sorted(int(p.name) for p in (workdir / "saving" / "checkpoints").iterdir())
+    assert steps == [32, 64]
+    middle = Checkpoint.load(workdir / "saving" / "checkpoints" / "32" / "checkpoint.pt")
+    plain, saving = (Checkpoint.load(workdir / d / "last.pt") for d in ("plain", "saving"))
+    assert middle.step == 32 and middle.run == plain.run == saving.run
+    assert all(torch.equal(plain.model[k], saving.model[k]) for k in plain.model)
+    assert not all(torch.equal(plain.model[k], middle.model[k]) for k in plain.model)
+    assert main(["eval", "--checkpoint", str(workdir / "saving" / "checkpoints" / "32" / "checkpoint.pt"),
+                 *QUICK]) == 0
+

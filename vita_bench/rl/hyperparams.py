@@ -3,8 +3,9 @@
 The rl-baselines3-zoo convention: an entry holds ``n_envs``, ``n_timesteps``, ``policy_kwargs``
 and ``normalize`` (``true``, ``false`` or VecNormalize's keyword arguments), vita-bench's ``reward``
 (:mod:`vita_bench.envs.dense_rewards`) and ``residual_scale`` (``--residual-over`` runs only: the largest
-correction as a fraction of the action half range, default 0.1), and every other key is an argument
-of the SB3 algorithm.
+correction as a fraction of the action half range, default 0.1) and ``checkpoint_every`` (a
+checkpoint every N steps, default 0: none; not part of the run's identity), and every other key is
+an argument of the SB3 algorithm.
 ``--set KEY=VALUE`` overrides a key (the value is read as YAML: ``--set gamma=0.98``,
 ``--set "policy_kwargs={net_arch: [64, 64]}"``).
 """
@@ -24,7 +25,9 @@ from vita_bench.rl import RL_ALGOS
 from vita_bench.envs.dense_rewards import REWARDS
 from vita_bench.runspec import short_hash
 
-META_KEYS = ("n_envs", "n_timesteps", "policy_kwargs", "normalize", "reward", "residual_scale")
+META_KEYS = ("n_envs", "n_timesteps", "policy_kwargs", "normalize", "reward", "residual_scale", "checkpoint_every")
+NOT_IDENTITY = ("checkpoint_every",)
+"""Keys that change what is saved, not the weights: left out of the run's identity."""
 POLICY_KWARGS = ("net_arch", "activation_fn", "log_std_init", "ortho_init", "n_critics")
 
 
@@ -42,6 +45,11 @@ class Hyperparameters:
     @property
     def n_timesteps(self) -> int:
         return int(float(self.values["n_timesteps"]))
+
+    @property
+    def checkpoint_every(self) -> int:
+        """Save a periodic checkpoint every this many steps (0: only at the end)."""
+        return int(self.values.get("checkpoint_every", 0))
 
     @property
     def reward(self) -> str:
@@ -70,7 +78,7 @@ class Hyperparameters:
     @property
     def identity(self) -> str:
         """A hash of the entry: two runs with equal hyperparameters share it."""
-        return short_hash({"algo": self.algo, **self.values})
+        return short_hash({"algo": self.algo, **{k: v for k, v in self.values.items() if k not in NOT_IDENTITY}})
 
 
 def load_table(algo: str) -> dict[str, Any]:
@@ -115,6 +123,9 @@ def check(algo: str, task: str, values: dict[str, Any]) -> None:
     for key in ("n_envs", "n_timesteps"):
         if not isinstance(values.get(key, 1), (int, float)) or float(values.get(key, 1)) < 1:
             raise UsageError(f"bad value {values.get(key)!r} for {key}: expected a number >= 1")
+    every = values.get("checkpoint_every", 0)
+    if isinstance(every, bool) or not isinstance(every, int) or every < 0:
+        raise UsageError(f"bad value {every!r} for checkpoint_every: expected a whole number of steps >= 0 (0: off)")
     scale = values.get("residual_scale", 0.1)
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not 0 <= scale <= 2:
         raise UsageError(f"bad value {scale!r} for residual_scale: expected a number in [0, 2]")

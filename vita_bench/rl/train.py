@@ -4,7 +4,8 @@ A run is named like any other (:class:`~vita_bench.runspec.RunSpec` with an
 :class:`~vita_bench.runspec.RLSpec` instead of demos: algorithm, hyperparameters' hash, reward) and
 lives in ``runs/<task>/<run name>/``: SB3's ``model.zip`` and ``vecnormalize.pkl``, SB3's learning
 curve ``progress.csv``, and ``last.pt``, the model as a checkpoint of the ``sb3`` policy, which
-``vita-bench eval`` and the leaderboard read like any other.
+``vita-bench eval`` and the leaderboard read like any other; with ``checkpoint_every: N`` also
+``checkpoints/<steps>/`` every N steps (the same files; ``checkpoint.pt`` for ``eval --checkpoint``).
 
 ``residual_over`` (``--residual-over CHECKPOINT``) trains a residual over a frozen imitation policy
 instead (:mod:`vita_bench.rl.residual`): the run's RLSpec names the base (policy, run id, file
@@ -16,6 +17,7 @@ from __future__ import annotations
 
 import inspect
 import json
+import random
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -41,6 +43,9 @@ from vita_bench.training.checkpoint import Checkpoint
 from vita_bench.wrappers import make_sb3_env
 
 MODEL_FILE = "model.zip"
+CHECKPOINTS_DIR = "checkpoints"
+PERIODIC_FILE = "checkpoint.pt"
+"""``checkpoint_every: N`` saves ``checkpoints/<steps>/`` every N steps: SB3's files and this checkpoint."""
 Say = Callable[[str], None]
 
 
@@ -173,10 +178,39 @@ def train_rl(run: RLRun, directory: str | Path, device: torch.device = torch.dev
     except (TypeError, ValueError, AssertionError) as exc:  # SB3 checks its arguments with asserts
         raise UsageError(f"{spec.rl.algo} cannot run with these hyperparameters ({type(exc).__name__}: {exc})") from exc
     model.set_logger(configure(str(directory), ["csv"]))  # the learning curve: progress.csv
+    callbacks = [_progress_callback(hp.n_timesteps, f"{spec.rl.algo} {spec.task}", progress)]
+    if hp.checkpoint_every:
+        callbacks.append(_periodic_checkpoints(hp.checkpoint_every, lambda: save_checkpoint(
+            run, model, venv, directory / CHECKPOINTS_DIR / str(model.num_timesteps), PERIODIC_FILE)))
     t0 = time.perf_counter()
-    model.learn(total_timesteps=hp.n_timesteps,
-                callback=_progress_callback(hp.n_timesteps, f"{spec.rl.algo} {spec.task}", progress))
+    model.learn(total_timesteps=hp.n_timesteps, callback=callbacks)
     seconds = time.perf_counter() - t0
+    last = save_checkpoint(run, model, venv, directory, "last.pt")
+    venv.close()
+    return RLResult(last, True, seconds)
+
+
+def _periodic_checkpoints(every: int, save: Callable[[], Path]):
+    from stable_baselines3.common.callbacks import ConvertCallback, EveryNTimesteps
+
+    def on_event(_locals, _globals) -> bool:
+        # loading the saved model for the checkpoint reseeds Python's, NumPy's and torch's global
+        # generators (SB3's _setup_model); the training goes on from the states it had
+        python_state, numpy_state = random.getstate(), np.random.get_state()
+        with torch.random.fork_rng():
+            save()
+        random.setstate(python_state)
+        np.random.set_state(numpy_state)
+        return True
+
+    return EveryNTimesteps(every, ConvertCallback(on_event))
+
+
+def save_checkpoint(run: RLRun, model, venv, directory: Path, name: str) -> Path:
+    """The model as SB3's files (``model.zip``, ``vecnormalize.pkl``) and as the checkpoint ``name``,
+    in ``directory``."""
+    directory.mkdir(parents=True, exist_ok=True)
+    spec, hp = run.spec, run.hyperparameters
 
     def save_model(tmp: Path) -> None:
         with tmp.open("wb") as f:
@@ -186,8 +220,7 @@ def train_rl(run: RLRun, directory: str | Path, device: torch.device = torch.dev
     statistics = None
     if hp.normalize is not None:
         statistics = atomic_write(directory / VECNORMALIZE_FILE, lambda tmp: venv.save(str(tmp)))
-    venv.close()
     residual = None if run.base is None else (
         run.base.checkpoint.build_runner(), run.base.description(), run.config.residual_scale)
     ckpt = import_sb3_model(model_path, spec.task, spec.rl.algo, spec.obs_mode, statistics, run=spec, residual=residual)
-    return RLResult(ckpt.save(directory / "last.pt"), True, seconds)
+    return ckpt.save(directory / name)
