@@ -4,7 +4,6 @@ import dataclasses
 
 import pandas as pd
 import pytest
-import torch
 from torch import nn
 
 from vita_bench.cli import main

@@ -2,10 +2,17 @@
 
 import pytest
 import torch
-
 from policy_helpers import (
-    IMAGE_SPEC, PAPER_SPEC, STATE_SPEC, checkpoint_round_trip, cli_train_and_eval, count_params, fit, same_actions,
+    IMAGE_SPEC,
+    PAPER_SPEC,
+    STATE_SPEC,
+    checkpoint_round_trip,
+    cli_train_and_eval,
+    count_params,
+    fit,
+    same_actions,
 )
+
 from vita_bench.policies.dp import DPConfig, DPPolicy
 from vita_bench.training.schedule import make_optimizer
 

@@ -2,11 +2,18 @@
 
 import pytest
 import torch
-
 from policy_helpers import (
-    IMAGE_SPEC, PAPER_SPEC, STATE_SPEC, checkpoint_round_trip, cli_train_and_eval, count_params, fit, same_actions,
+    IMAGE_SPEC,
+    PAPER_SPEC,
+    STATE_SPEC,
+    checkpoint_round_trip,
+    cli_train_and_eval,
+    count_params,
+    fit,
+    same_actions,
     state_batch,
 )
+
 from vita_bench.policies.fm import FMConfig, FMPolicy
 
 VARIANTS = ["transformer", "mlp", "unet", "cross"]

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
+from cli_helpers import one_error_line
 from PIL import Image
 
-from cli_helpers import one_error_line
 from vita_bench.cli import main
 from vita_bench.leaderboard.aggregate import leaderboard
 from vita_bench.plots import plot_leaderboard

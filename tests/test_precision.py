@@ -7,9 +7,9 @@ import copy
 import numpy as np
 import pytest
 import torch
-
 from cli_helpers import one_error_line, vita_state
 from policy_helpers import IMAGE_SPEC
+
 from vita_bench import load_policy
 from vita_bench.cli import main
 from vita_bench.errors import UsageError

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pandas as pd
 import pytest
-
 from cli_helpers import TINY, one_error_line
+
 from vita_bench.cli import main
 from vita_bench.errors import UsageError
 from vita_bench.leaderboard.results import read_results

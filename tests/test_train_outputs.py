@@ -6,11 +6,10 @@ import importlib.util
 import json
 
 import pandas as pd
-
 from cli_helpers import one_error_line, vita_state
+
 from vita_bench.cli import main
 from vita_bench.training.log import TrainLog
-
 
 HAVE_TENSORBOARD = importlib.util.find_spec("tensorboard") is not None  # an optional dependency
 

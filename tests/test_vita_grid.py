@@ -1,11 +1,18 @@
 """VITA's grid variant: 10 x 512 tokens as the flow source, transformer flow net, token latent actions."""
 
 import torch
-
 from policy_helpers import (
-    IMAGE_SPEC, PAPER_SPEC, STATE_SPEC, checkpoint_round_trip, cli_train_and_eval, count_params, fit, same_actions,
+    IMAGE_SPEC,
+    PAPER_SPEC,
+    STATE_SPEC,
+    checkpoint_round_trip,
+    cli_train_and_eval,
+    count_params,
+    fit,
+    same_actions,
     state_batch,
 )
+
 from vita_bench.policies.vita import VITAConfig, VITAPolicy
 
 

@@ -1,6 +1,8 @@
 """vita-bench: a Gymnasium benchmark suite for visuomotor imitation-learning policies."""
 
-from vita_bench import envs  # noqa: F401  (registers the tasks)
-from vita_bench import wrappers  # noqa: F401
+from vita_bench import (
+    envs,  # noqa: F401  (registers the tasks)
+    wrappers,  # noqa: F401
+)
 from vita_bench.predictor import load_policy  # noqa: F401
 from vita_bench.version import __version__  # noqa: F401

@@ -9,10 +9,10 @@ import sys
 import textwrap
 from pathlib import Path
 
-from vita_bench.version import __version__
 from vita_bench.argtypes import whole_number
 from vita_bench.errors import PluginError, UsageError
 from vita_bench.runspec import PRECISIONS
+from vita_bench.version import __version__
 
 DESCRIPTION = """\
 Benchmark visuomotor imitation-learning policies (VITA, FM, DP, ACT and plugins) on simulated

@@ -124,11 +124,10 @@ def make_demos(task: str, demos: DemoSpec, data_root: str | Path, execution: Exe
 def demo_videos(store_path: str | Path, request) -> list[Path]:
     """Videos of a scripted store's expert attempts (a VideoRequest picks them), written atomically to
     ``<store>_videos/``; returns the kept files."""
-    from vita_bench.evaluation.video import expert_videos
-    from vita_bench.evaluation.video import EpisodeVideos
-    from vita_bench.fileio import atomic_write_dir
-
     import zarr
+
+    from vita_bench.evaluation.video import EpisodeVideos, expert_videos
+    from vita_bench.fileio import atomic_write_dir
 
     store_path = Path(store_path)
     attrs = dict(zarr.open_group(str(store_path), mode="r").attrs)  # the attributes only, not the arrays

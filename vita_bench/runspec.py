@@ -6,8 +6,9 @@ Its ``run_id`` (a hash of the canonical form) names the run directory and is sto
 checkpoint and in every results row; ``config_id`` is the same hash without the seed, the key the
 leaderboard averages seeds under. A reinforcement-learning run has no demos: its :class:`RLSpec`
 (algorithm, reward, hyperparameters or the imported model file) takes their place. An
-:class:`EvalProtocol` names what decides an evaluation's outcome distribution (episodes, seeds, checkpoint, precision); how the rollouts were executed
-(worker count, vectorization, batching) is recorded beside it, since it does not change results.
+:class:`EvalProtocol` names what decides an evaluation's outcome distribution (episodes, seeds,
+checkpoint, precision); how the rollouts were executed (worker count, vectorization, batching) is
+recorded beside it, since it does not change results.
 """
 
 from __future__ import annotations
@@ -134,7 +135,7 @@ class RunSpec:
         return out
 
     @classmethod
-    def from_dict(cls, values: dict[str, Any]) -> "RunSpec":
+    def from_dict(cls, values: dict[str, Any]) -> RunSpec:
         try:
             fields = dict(values)
             fields["overrides"] = tuple(tuple(pair) for pair in fields["overrides"])
@@ -175,11 +176,11 @@ class RunSpec:
             return f"{self.policy}-{kind}-{self.obs_mode}-seed{self.seed}-{self.run_id}"
         return f"{self.policy}-{self.obs_mode}-{self.preset or 'paper'}-seed{self.seed}-{self.run_id}"
 
-    def differences(self, other: "RunSpec") -> list[str]:
+    def differences(self, other: RunSpec) -> list[str]:
         """The fields in which ``other`` names another run."""
         return [f.name for f in dataclasses.fields(self) if getattr(self, f.name) != getattr(other, f.name)]
 
-    def mismatch(self, other: "RunSpec", where: str) -> str:
+    def mismatch(self, other: RunSpec, where: str) -> str:
         """One line saying that ``where`` holds ``other`` rather than this run."""
         return (f"{where} belongs to another run (run {other.run_id}: {other.describe()}; differs in "
                 f"{', '.join(self.differences(other))}); pick another --run-dir")

@@ -35,7 +35,7 @@ class Expert(ABC):
         """Draw this expert's choices from :func:`expert_rng` of an episode seed."""
         self.rng = expert_rng(seed)
 
-    def reset(self, obs: dict, info: dict) -> None:
+    def reset(self, obs: dict, info: dict) -> None:  # noqa: B027  (optional hook: most experts plan in act)
         """Called after every ``env.reset``; plans from the initial state."""
 
     @abstractmethod

@@ -21,7 +21,7 @@ import atexit
 import importlib.util
 import weakref
 
-_LIVE: "weakref.WeakSet" = weakref.WeakSet()
+_LIVE: weakref.WeakSet = weakref.WeakSet()
 _FIRST_RENDERER = True
 
 

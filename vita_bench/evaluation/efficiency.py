@@ -227,7 +227,7 @@ COPY_BUFFER_BYTES = 256 * 2**20
 """Larger than any CPU's last-level cache (35.8 MiB on the machine the README's figures come from)."""
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def copy_bandwidth(device: torch.device, nbytes: int | None = None, repeats: int = 5) -> float:
     """Memory-copy bandwidth of ``device`` in bytes/s: best of ``repeats`` copies of an ``nbytes``
     buffer (default ``COPY_BUFFER_BYTES``), counting the bytes read and written (STREAM's

@@ -12,9 +12,9 @@ import json
 import os
 import shutil
 import tempfile
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
 
 from vita_bench.evaluation.evaluate import EvalResult
 from vita_bench.fileio import TEMP_SUFFIX, atomic_write_dir, temp_prefix

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
 import platform
 import time
-import hashlib
 import uuid
 from dataclasses import dataclass
 from datetime import datetime, timezone
@@ -14,18 +14,17 @@ import gymnasium
 import numpy as np
 import torch
 
-from vita_bench.version import __version__
 from vita_bench.envs import get_task
 from vita_bench.evaluation.efficiency import Efficiency, device_name, measure_efficiency
 from vita_bench.evaluation.rollout import run_episodes
-from vita_bench.stats import wilson_interval
 from vita_bench.leaderboard.schema import EpisodeRow, ResultRow
 from vita_bench.policies.precision import apply_precision, check_precision
 from vita_bench.policies.runner import PolicyRunner
 from vita_bench.runspec import EvalProtocol
+from vita_bench.stats import wilson_interval
 from vita_bench.threads import compute_threads
 from vita_bench.training.checkpoint import Checkpoint
-
+from vita_bench.version import __version__
 
 LATENCY_CALLS = 100
 """Timed calls per latency figure of an evaluation (after 10 warm-up calls)."""

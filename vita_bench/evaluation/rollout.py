@@ -21,7 +21,6 @@ from functools import partial
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv
-from vita_bench.progress import progress_bar
 
 from vita_bench.datasets.observation import policy_observation
 from vita_bench.envs import get_task, make_env
@@ -29,6 +28,7 @@ from vita_bench.envs.processes import worker_start_method
 from vita_bench.errors import UsageError
 from vita_bench.policies import episode_memory
 from vita_bench.policies.noise import episode_generator
+from vita_bench.progress import progress_bar
 
 
 @dataclass
@@ -80,8 +80,9 @@ def run_episodes(
 
     ``predict(obs, generators)`` maps a policy observation batch and one noise generator per row
     to (B, n_steps, D) actions; it runs with the rows' episode memories active
-    (:func:`vita_bench.policies.episode_memory.row_memories`). ``recorder`` (an :class:`~vita_bench.evaluation.video.EpisodeVideos`)
-    records videos; it only reads the environments, so outcomes are the same with or without it.
+    (:func:`vita_bench.policies.episode_memory.row_memories`). ``recorder`` (an
+    :class:`~vita_bench.evaluation.video.EpisodeVideos`) records videos; it only reads the
+    environments, so outcomes are the same with or without it.
     """
     if n_episodes < 1:
         raise UsageError("--episodes must be at least 1")

@@ -59,7 +59,7 @@ class VideoRequest:
     count: int
     selection: str = "first"
 
-    def validate(self) -> "VideoRequest":
+    def validate(self) -> VideoRequest:
         if self.count < 1:
             raise UsageError(f"--videos must be at least 1, got {self.count}")
         if self.selection not in VIDEO_SELECTIONS:
@@ -274,7 +274,7 @@ def expert_videos(task: str, seeds: Iterable[int], videos) -> list[Path]:
             if videos.wants(k):
                 videos.start(k, seed)
                 episode, success = record_episode(env, expert, seed, None,
-                                                  on_frame=lambda: videos.add(k, env.video_frame()))
+                                                  on_frame=lambda k=k: videos.add(k, env.video_frame()))
                 videos.end(k, success, len(episode["action"]))
     finally:
         env.close()

@@ -11,8 +11,8 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from vita_bench.stats import wilson_interval
 from vita_bench.leaderboard.schema import PROTOCOL_COLUMNS, RUN_COLUMNS
+from vita_bench.stats import wilson_interval
 
 GROUP = ["config_id", "protocol_id", "device"]
 MEAN_STD = ["success_rate", "best_success_rate", "metric_mean", "latency_ms_median", "head_latency_ms_median",

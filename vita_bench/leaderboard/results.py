@@ -18,7 +18,6 @@ from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write, check_writable, locked, remove_stale_temps
 from vita_bench.leaderboard.schema import EPISODE_COLUMNS, RESULT_COLUMNS, EpisodeRow, ResultRow
 
-
 TEXT_COLUMNS = ("row_id", "run_id", "config_id", "protocol_id", "checkpoint_sha256", "demo_store", "overrides")
 """Read as text: a hex id of digits only (``0123456789``) or with one ``e`` (``12e4``) is not a number."""
 

@@ -19,10 +19,10 @@ from typing import Any
 
 import yaml
 
-from vita_bench.errors import UsageError
-from vita_bench.rl.sb3.modeling import ACTIVATION_MODULES, algorithm_class
-from vita_bench.rl import RL_ALGOS
 from vita_bench.envs.dense_rewards import REWARDS
+from vita_bench.errors import UsageError
+from vita_bench.rl import RL_ALGOS
+from vita_bench.rl.sb3.modeling import ACTIVATION_MODULES, algorithm_class
 from vita_bench.runspec import short_hash
 
 META_KEYS = ("n_envs", "n_timesteps", "policy_kwargs", "normalize", "reward", "residual_scale", "checkpoint_every")

@@ -32,12 +32,12 @@ from vita_bench.envs.dense_rewards import shape_reward
 from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write
 from vita_bench.policies.config import canonical_overrides
-from vita_bench.rl.sb3.configuration import SB3Config
-from vita_bench.rl.sb3.importing import VECNORMALIZE_FILE, import_sb3_model
-from vita_bench.rl.sb3.modeling import algorithm_class
 from vita_bench.progress import progress_bar
 from vita_bench.rl.hyperparams import Hyperparameters, resolve
 from vita_bench.rl.residual import BaseCheckpoint, ResidualEnv, load_base
+from vita_bench.rl.sb3.configuration import SB3Config
+from vita_bench.rl.sb3.importing import VECNORMALIZE_FILE, import_sb3_model
+from vita_bench.rl.sb3.modeling import algorithm_class
 from vita_bench.runspec import RLSpec, RunSpec
 from vita_bench.training.checkpoint import Checkpoint
 from vita_bench.wrappers import make_sb3_env

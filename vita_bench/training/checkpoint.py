@@ -15,12 +15,12 @@ from typing import Any
 
 import torch
 
-from vita_bench.version import __version__
 from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write
 from vita_bench.policies.registry import load_policy_class
 from vita_bench.policies.runner import PolicyRunner, make_policy_spec
 from vita_bench.runspec import RunSpec
+from vita_bench.version import __version__
 
 FORMAT_VERSION = 2
 """Bumped whenever the payload changes; other versions are refused, not guessed at."""
@@ -55,7 +55,7 @@ class Checkpoint:
         return {"format_version": FORMAT_VERSION, **payload}
 
     @classmethod
-    def from_payload(cls, payload: Any, path: Path) -> "Checkpoint":
+    def from_payload(cls, payload: Any, path: Path) -> Checkpoint:
         if not isinstance(payload, dict) or "format_version" not in payload:
             raise UsageError(f"checkpoint {path} is not a vita-bench checkpoint (no format_version)")
         version = payload["format_version"]
@@ -99,7 +99,7 @@ class Checkpoint:
         return atomic_write(path, write)
 
     @classmethod
-    def load(cls, path: str | Path) -> "Checkpoint":
+    def load(cls, path: str | Path) -> Checkpoint:
         path = Path(path)
         if path.is_dir():
             raise UsageError(f"checkpoint {path} is a directory; give a .pt file (e.g. {path / 'last.pt'})")

@@ -2,8 +2,8 @@
 
 The image observer follows the reference code: ResNet-18 with frozen batch-norm statistics, one
 random crop offset per batch in training and per episode at evaluation (unless
-``eval_crop="center"``), ImageNet pixel normalization, and either a global-average-pooled 512 vector (concatenated after the state) or a
-3x3 grid of 512-d tokens with a projected state token in front.
+``eval_crop="center"``), ImageNet pixel normalization, and either a global-average-pooled 512 vector
+(concatenated after the state) or a 3x3 grid of 512-d tokens with a projected state token in front.
 """
 
 from __future__ import annotations
@@ -83,7 +83,7 @@ class ImageObserver(nn.Module):
             return image[..., top : top + h, left : left + w]
         tops, lefts = noise.randint(H - h + 1, len(image)), noise.randint(W - w + 1, len(image))
         if tops is not None:  # evaluation: each episode's crops come from its own stream
-            return torch.stack([row[:, t : t + h, l : l + w] for row, t, l in zip(image, tops, lefts)])
+            return torch.stack([row[:, t : t + h, x : x + w] for row, t, x in zip(image, tops, lefts)])
         top = int(torch.randint(0, H - h + 1, (1,)))
         left = int(torch.randint(0, W - w + 1, (1,)))
         return image[..., top : top + h, left : left + w]

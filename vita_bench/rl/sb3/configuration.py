@@ -60,6 +60,6 @@ class SB3Config(PolicyConfig):
     def residual(self) -> bool:
         return bool(self.base)
 
-    def identity(self) -> "SB3Config":
+    def identity(self) -> SB3Config:
         """The config as the run's overrides name it (the base is named by the run's RLSpec instead)."""
         return dataclasses.replace(self, base="")

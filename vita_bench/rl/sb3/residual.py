@@ -41,7 +41,7 @@ class ResidualBase(nn.Module):
         self.register_buffer("high", torch.as_tensor(high, dtype=torch.float32))
 
     @classmethod
-    def from_description(cls, text: str) -> "ResidualBase":
+    def from_description(cls, text: str) -> ResidualBase:
         """The base of :func:`base_description` (untrained weights: the caller loads them)."""
         from vita_bench.runspec import RunSpec
         from vita_bench.training.checkpoint import Checkpoint
