@@ -32,7 +32,7 @@ RENDERED = {"CubeTransfer": (48, 64), "CloseBox": (32, 32), "PushT": (32, 32)}
 RESET_SEEDS = (0, 1, 7)
 
 
-def _digest(h: "hashlib._Hash", x) -> None:
+def _digest(h: hashlib._Hash, x) -> None:
     if isinstance(x, dict):
         for k in sorted(x):
             h.update(k.encode())
