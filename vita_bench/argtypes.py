@@ -36,3 +36,13 @@ def image_size(text: str) -> str:
     if h < 1 or w < 1:
         raise argparse.ArgumentTypeError(f"expected HxW with both sides >= 1, e.g. 240x320, got {text!r}")
     return f"{h}x{w}"
+
+
+def camera_list(text: str) -> str | tuple[str, ...]:
+    """``all`` or comma-separated camera names (``zed_cam_left,wrist_cam_left``); the task checks the names."""
+    if text.strip() == "all":
+        return "all"
+    names = tuple(n.strip() for n in text.split(","))
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"expected all or comma-separated camera names, got {text!r}")
+    return names

@@ -10,7 +10,7 @@ import textwrap
 from pathlib import Path
 
 from vita_bench.version import __version__
-from vita_bench.argtypes import whole_number
+from vita_bench.argtypes import camera_list, whole_number
 from vita_bench.errors import PluginError, UsageError
 from vita_bench.runspec import PRECISIONS
 
@@ -253,7 +253,7 @@ def cmd_demos(args) -> int:
                      images=not args.no_images)
     execution = Execution(demo_workers=args.workers, progress=not args.quiet)
     videos = _video_request(args)
-    path = make_demos(args.task, demos, args.data, execution, print, args.out)
+    path = make_demos(args.task, demos, args.data, execution, print, args.out, cameras=args.cameras)
     print(f"wrote {demos.episodes} episodes to {path}")
     if videos is not None:
         from vita_bench.pipeline import demo_videos
@@ -558,6 +558,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="successful episodes (default: the paper's count, see `vita-bench tasks`)")
     p.add_argument("--seed", type=seed_int, default=0, help="first episode seed")
     p.add_argument("--no-images", action="store_true", help="skip camera images (state-only training)")
+    p.add_argument("--cameras", type=camera_list, default=None, metavar="all|NAME,...",
+                   help="also store these cameras' images as data/img_<camera> at the task's image size "
+                        "(`all`: every camera of the task, listed in the README's Demonstration store section; "
+                        "default: none, only the policy's camera, as data/img)")
     p.add_argument("--workers", type=positive_int, default=DEFAULT_DEMO_WORKERS,
                    help="expert processes; the store does not depend on it "
                         "(default here: %(default)s, the CPUs, at most 8)")

@@ -87,7 +87,7 @@ def plan_run(
     images = obs_mode == "image"
     store = None
     if demos_path is not None:
-        store = EpisodeStore.load(demos_path)
+        store = EpisodeStore.load(demos_path, extra_cameras=False)
         store.check_fits(task_spec, images)
         demos = DemoSpec(episodes=store.n_episodes, seed=int(store.attrs.get("seed", 0)), images=images,
                          store=store.fingerprint())
@@ -108,15 +108,19 @@ def demo_store_path(data_root: str | Path, task: str, demos: DemoSpec) -> Path:
 
 
 def make_demos(task: str, demos: DemoSpec, data_root: str | Path, execution: Execution, say: Say,
-               path: str | Path | None = None) -> Path:
-    """Generate the scripted demo set ``demos`` and save it (by default under its content name)."""
-    from vita_bench.datasets.demos import generate_demos
+               path: str | Path | None = None, cameras: str | tuple[str, ...] | None = None) -> Path:
+    """Generate the scripted demo set ``demos`` and save it (by default under its content name).
+
+    ``cameras`` adds other cameras' images (``img_<camera>``); training does not read them, so the
+    store still serves the runs that its name says it does."""
+    from vita_bench.datasets.demos import check_cameras, generate_demos
     from vita_bench.fileio import check_writable
 
     task = get_task(task).name  # the store's path and attributes use the canonical spelling
+    check_cameras(task, cameras, demos.images)  # a bad name fails before anything is written
     path = check_writable(path or demo_store_path(data_root, task, demos))
     store, report = generate_demos(task, demos.episodes, seed=demos.seed, with_images=demos.images,
-                                   progress=execution.progress, workers=execution.demo_workers)
+                                   progress=execution.progress, workers=execution.demo_workers, cameras=cameras)
     say(report.summary())
     return store.save(path)
 
@@ -161,12 +165,12 @@ def ensure_demos(run: PlannedRun, data_root: str | Path, execution: Execution, s
     with locked(candidates[-1]):
         for path in candidates:
             if path.exists():
-                store = EpisodeStore.load(path)
+                store = EpisodeStore.load(path, extra_cameras=False)
                 store.check_fits(task_spec, spec.demos.images)
                 return store
         say(f"no demonstrations at {candidates[-1]}: generating {spec.demos.episodes} scripted {spec.task} episodes "
             f"(seeds from {spec.demos.seed}{', with images' if spec.demos.images else ', state only'})")
-        return EpisodeStore.load(make_demos(spec.task, spec.demos, data_root, execution, say))
+        return EpisodeStore.load(make_demos(spec.task, spec.demos, data_root, execution, say), extra_cameras=False)
 
 
 # -- training ----------------------------------------------------------------------------------

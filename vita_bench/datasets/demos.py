@@ -17,8 +17,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from vita_bench.datasets.normalization import compute_stats
-from vita_bench.datasets.store import LOWDIM_KEYS, EpisodeStore
+from vita_bench.datasets.store import EXTRA_CAMERA_PREFIX, LOWDIM_KEYS, EpisodeStore, is_image_key
 from vita_bench.envs import get_task, make_env, make_expert
+from vita_bench.errors import UsageError
 from vita_bench.envs.processes import worker_start_method
 from vita_bench.progress import progress_bar
 from vita_bench.stats import wilson_interval
@@ -48,18 +49,24 @@ class DemoReport:
 
 
 def record_episode(env, expert, seed: int, camera: str | None, store_info_keys=(),
-                   on_frame: Callable[[], None] | None = None) -> tuple[dict, bool]:
+                   on_frame: Callable[[], None] | None = None,
+                   extra_cameras: tuple[str, ...] = ()) -> tuple[dict, bool]:
     """One expert episode as per-step arrays, and whether it succeeded.
 
+    Step ``t`` holds the observation, the expert's action and the ``reward`` the environment
+    returned for that action. ``extra_cameras`` are rendered beside the observation into
+    ``img_<camera>`` at the environment's image size (the MuJoCo tasks' ``render_camera``).
     ``on_frame`` is called after the reset and after every step (to record a video)."""
     obs, info = env.reset(seed=seed)
     if on_frame is not None:
         on_frame()
     expert.reseed(seed)
     expert.reset(obs, info)
-    steps: dict[str, list] = {k: [] for k in LOWDIM_KEYS + tuple(store_info_keys)}
+    steps: dict[str, list] = {k: [] for k in (*LOWDIM_KEYS, "reward", *store_info_keys)}
     if camera is not None:
         steps["img"] = []
+    for name in extra_cameras:
+        steps[EXTRA_CAMERA_PREFIX + name] = []
     success = False
     while True:
         action = np.asarray(expert.act(obs, info), dtype=np.float32)
@@ -70,36 +77,60 @@ def record_episode(env, expert, seed: int, camera: str | None, store_info_keys=(
             steps[key].append(info[key])
         if camera is not None:
             steps["img"].append(obs["pixels"][camera])
-        obs, _, terminated, truncated, info = env.step(action)
+        for name in extra_cameras:  # before the step, as the observation
+            steps[EXTRA_CAMERA_PREFIX + name].append(env.unwrapped.render_camera(name))
+        obs, reward, terminated, truncated, info = env.step(action)
+        steps["reward"].append(reward)
         if on_frame is not None:
             on_frame()
         success = success or bool(info.get("is_success", False))
         if terminated or truncated:
             break
-    episode = {k: np.asarray(v, dtype=np.uint8 if k == "img" else np.float32) for k, v in steps.items()}
+    episode = {k: np.asarray(v, dtype=np.uint8 if is_image_key(k) else np.float32) for k, v in steps.items()}
     return episode, success
+
+
+def check_cameras(task: str, cameras: str | tuple[str, ...] | None, with_images: bool) -> tuple[str, ...]:
+    """The cameras to record besides the policy's ``img``: ``"all"`` is the task's every other camera,
+    names are checked against them (:class:`UsageError` naming the valid ones)."""
+    if not cameras:
+        return ()
+    spec = get_task(task)
+    if not with_images:
+        raise UsageError("--cameras records images besides the policy's camera; drop --no-images to use it")
+    valid = spec.cameras
+    if cameras == "all":
+        cameras = valid
+    unknown = [c for c in cameras if c not in valid]
+    if unknown:
+        raise UsageError(f"task {spec.name} has no camera {', '.join(map(repr, unknown))}; valid cameras: all, "
+                         + ", ".join(valid))
+    # the policy's camera is already data/img
+    return tuple(dict.fromkeys(c for c in cameras if c != spec.camera))
 
 
 class _Recorder:
     """An environment and its expert that record episodes by seed."""
 
-    def __init__(self, task: str, with_images: bool):
+    def __init__(self, task: str, with_images: bool, extra_cameras: tuple[str, ...] = ()):
         spec = get_task(task)
         self.camera = spec.camera if with_images else None
         self.info_keys = spec.store_info_keys
+        self.extra_cameras = extra_cameras
         self.env = make_env(task, render_pixels=with_images)
         self.expert = make_expert(task, self.env)
 
     def __call__(self, seed: int) -> tuple[dict, bool]:
-        return record_episode(self.env, self.expert, seed, self.camera, self.info_keys)
+        return record_episode(self.env, self.expert, seed, self.camera, self.info_keys,
+                              extra_cameras=self.extra_cameras)
 
 
 _WORKER_RECORDER: _Recorder | None = None
 
 
-def _init_worker(task: str, with_images: bool) -> None:
+def _init_worker(task: str, with_images: bool, extra_cameras: tuple[str, ...]) -> None:
     global _WORKER_RECORDER
-    _WORKER_RECORDER = _Recorder(task, with_images)
+    _WORKER_RECORDER = _Recorder(task, with_images, extra_cameras)
 
 
 def _record_in_worker(seed: int) -> tuple[dict, bool]:
@@ -108,14 +139,14 @@ def _record_in_worker(seed: int) -> tuple[dict, bool]:
 
 @contextlib.contextmanager
 def recorded_episodes(
-    task: str, seeds: Iterable[int], with_images: bool = True, workers: int = 1
+    task: str, seeds: Iterable[int], with_images: bool = True, workers: int = 1, extra_cameras: tuple[str, ...] = ()
 ) -> Iterator[Iterator[tuple[dict, bool]]]:
     """``(episode, success)`` for each seed, in seed order, from ``workers`` processes.
 
     Leaving the context stops the workers, so a consumer may stop early.
     """
     if workers <= 1:
-        recorder = _Recorder(task, with_images)
+        recorder = _Recorder(task, with_images, extra_cameras)
         try:
             yield map(recorder, seeds)
         finally:
@@ -123,7 +154,7 @@ def recorded_episodes(
     else:
         # a worker that dies raises BrokenProcessPool here instead of hanging the run
         context = multiprocessing.get_context(worker_start_method())
-        with ProcessPoolExecutor(workers, context, initializer=_init_worker, initargs=(task, with_images)) as pool:
+        with ProcessPoolExecutor(workers, context, initializer=_init_worker, initargs=(task, with_images, extra_cameras)) as pool:
             try:
                 yield pool.map(_record_in_worker, seeds)
             finally:
@@ -138,19 +169,22 @@ def generate_demos(
     max_attempts: int | None = None,
     progress: bool = True,
     workers: int = 1,
+    cameras: str | tuple[str, ...] | None = None,
 ) -> tuple[EpisodeStore, DemoReport]:
     """Run the expert on seeds ``seed, seed+1, ...`` until ``n_episodes`` succeed.
 
     Gives up after ``max_attempts`` (default 2 * n_episodes + 10) episodes. ``workers`` > 1
-    records in that many processes; the store is the same as with one.
+    records in that many processes; the store is the same as with one. ``cameras`` (``"all"`` or
+    names, see :func:`check_cameras`) adds ``img_<camera>`` arrays beside ``img``.
     """
     spec = get_task(task)
+    extra_cameras = check_cameras(task, cameras, with_images)
     max_attempts = max_attempts or 2 * n_episodes + 10
     episodes, attempts, t0 = [], 0, time.perf_counter()
     bar = progress_bar(total=n_episodes, desc=f"demos {task}", unit="ep", disable=not progress)
     seeds = range(seed, seed + max_attempts)
     try:
-        with recorded_episodes(task, seeds, with_images, workers) as results:
+        with recorded_episodes(task, seeds, with_images, workers, extra_cameras) as results:
             for episode, success in results:
                 attempts += 1
                 if success:
@@ -171,6 +205,7 @@ def generate_demos(
         expert_success_rate=report.expert_success_rate,
         attempts=attempts,
         camera=spec.camera if with_images else None,
+        extra_cameras=list(extra_cameras),
         stats=compute_stats(store.data, LOWDIM_KEYS),
     )
     return store, report

@@ -10,7 +10,7 @@ The layout written (one chunk, one file each; LeRobot's ``codebase_version`` "v3
     videos/observation.images.<camera>/chunk-000/file-000.mp4   all episodes' frames, in order
 
 Feature mapping: ``agent_pos`` -> ``observation.state``, ``environment_state`` ->
-``observation.environment_state``, ``action`` -> ``action``, ``img`` ->
+``observation.environment_state``, ``action`` -> ``action``, ``img`` and each ``img_<camera>`` ->
 ``observation.images.<camera>`` (video), ``reward`` / ``done`` -> ``next.reward`` / ``next.done``,
 any other per-step array ``<key>`` -> ``vita_bench.<key>``; the task name is the LeRobot task.
 Low-dimensional arrays round-trip exactly. Images go through H.264 (``yuv444p``, ``qp=0``): the
@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from vita_bench.datasets.normalization import compute_stats
-from vita_bench.datasets.store import LOWDIM_KEYS, EpisodeStore
+from vita_bench.datasets.store import EXTRA_CAMERA_PREFIX, LOWDIM_KEYS, EpisodeStore
 from vita_bench.envs import get_task
 from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write_dir
@@ -93,7 +93,8 @@ def export_lerobot(store: EpisodeStore, root: str | Path, fps: float | None = No
     spec = get_task(task)
     fps = fps or spec.fps
     camera = store.attrs.get("camera") or spec.camera
-    video_key = IMAGE_PREFIX + camera
+    videos = {"img": IMAGE_PREFIX + camera} if "img" in store.data else {}
+    videos.update({EXTRA_CAMERA_PREFIX + c: IMAGE_PREFIX + c for c in store.extra_cameras()})
     n, bounds = store.n_steps, store.episode_bounds()
     episode_index = np.concatenate([np.full(e - s, k, np.int64) for k, (s, e) in enumerate(bounds)])
     frame_index = np.concatenate([np.arange(e - s, dtype=np.int64) for s, e in bounds])
@@ -101,7 +102,7 @@ def export_lerobot(store: EpisodeStore, root: str | Path, fps: float | None = No
     def write(tmp: Path) -> None:
         columns, features, stats = {}, {}, {}
         for key, value in store.data.items():
-            if key == "img":
+            if key in videos:
                 continue
             name = _feature_name(key)
             flat = value.reshape(n, -1)
@@ -125,8 +126,8 @@ def export_lerobot(store: EpisodeStore, root: str | Path, fps: float | None = No
                     "length": [e - s for s, e in bounds], "data/chunk_index": [0] * store.n_episodes,
                     "data/file_index": [0] * store.n_episodes, "dataset_from_index": [s for s, _ in bounds],
                     "dataset_to_index": [e for _, e in bounds]}
-        if "img" in store.data:
-            images = store.data["img"]
+        for key, video_key in videos.items():
+            images = store.data[key]
             _write_video(tmp / VIDEO_PATH.format(video_key=video_key, chunk_index=0, file_index=0), images, fps)
             h, w = images.shape[1:3]
             features[video_key] = {"dtype": "video", "shape": [h, w, 3], "names": ["height", "width", "channels"],
@@ -148,7 +149,7 @@ def export_lerobot(store: EpisodeStore, root: str | Path, fps: float | None = No
         info = {"codebase_version": CODEBASE_VERSION, "robot_type": spec.family, "total_episodes": store.n_episodes,
                 "total_frames": n, "total_tasks": 1, "chunks_size": 1000, "data_files_size_in_mb": 100,
                 "video_files_size_in_mb": 500, "fps": fps, "splits": {"train": f"0:{store.n_episodes}"},
-                "data_path": DATA_PATH, "video_path": VIDEO_PATH if "img" in store.data else None,
+                "data_path": DATA_PATH, "video_path": VIDEO_PATH if videos else None,
                 "features": features}
         (tmp / "meta" / "info.json").write_text(json.dumps(info, indent=2) + "\n")
         (tmp / "meta" / "stats.json").write_text(json.dumps(stats, indent=2) + "\n")
@@ -159,8 +160,8 @@ def export_lerobot(store: EpisodeStore, root: str | Path, fps: float | None = No
 def import_lerobot(root: str | Path, task: str, images: bool = True) -> EpisodeStore:
     """A LeRobotDataset v3.0 directory as an episode store for ``task`` (checked to fit the task).
 
-    Features without a store key (see the module docstring) are left out; so are cameras other
-    than the task's."""
+    Features without a store key (see the module docstring) are left out; the task's camera
+    becomes ``img``, every other camera ``img_<camera>``."""
     import pyarrow as pa
     import pyarrow.parquet as pq
 
@@ -190,12 +191,14 @@ def import_lerobot(root: str | Path, task: str, images: bool = True) -> EpisodeS
         data[key] = values.astype(np.float32 if feature["dtype"] == "bool" else feature["dtype"])
     episode_index = table.column("episode_index").to_numpy()
     ends = (np.flatnonzero(np.diff(episode_index)) + 1).tolist() + [len(episode_index)]
-    video_key = IMAGE_PREFIX + spec.camera
-    if images and video_key in features and features[video_key].get("dtype") == "video":
+    video_keys = [name for name, f in features.items() if name.startswith(IMAGE_PREFIX) and f.get("dtype") == "video"]
+    for video_key in video_keys if images else ():
+        camera = video_key[len(IMAGE_PREFIX):]
+        key = "img" if camera == spec.camera else EXTRA_CAMERA_PREFIX + camera
         videos = sorted((root / "videos" / video_key).glob("chunk-*/file-*.mp4"))
-        data["img"] = np.concatenate([_read_video(v) for v in videos])
-        if len(data["img"]) != len(table):
-            raise UsageError(f"{root} videos/{video_key} hold {len(data['img'])} frames for {len(table)} rows")
+        data[key] = np.concatenate([_read_video(v) for v in videos])
+        if len(data[key]) != len(table):
+            raise UsageError(f"{root} videos/{video_key} hold {len(data[key])} frames for {len(table)} rows")
     store = EpisodeStore(data=data, episode_ends=np.asarray(ends, np.int64))
     store.attrs.update(task=task, seed=0, camera=spec.camera if "img" in data else None,
                        stats=compute_stats(data, LOWDIM_KEYS),

@@ -15,6 +15,7 @@ store ``data/<key>``               robomimic ``data/demo_k/...``
                                    ``robot0_eef_quat_site``, ``robot0_gripper_qpos``, ``_qvel``
 ``environment_state`` (14)         ``obs/object``
 ``img`` (84x84x3 uint8)            ``obs/agentview_image``, flipped upright
+``img_<camera>``                   ``obs/<camera>_image``, flipped upright (e.g. ``robot0_eye_in_hand``)
 =================================  ===============================================================
 
 Robomimic's published datasets come from robosuite < 1.5, which had no ``robot0_eef_quat_site``:
@@ -33,7 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from vita_bench.datasets.normalization import compute_stats
-from vita_bench.datasets.store import LOWDIM_KEYS, EpisodeStore
+from vita_bench.datasets.store import EXTRA_CAMERA_PREFIX, LOWDIM_KEYS, EpisodeStore, is_image_key
 from vita_bench.envs import get_task
 from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write
@@ -46,6 +47,8 @@ AGENT_POS_PARTS = (("robot0_joint_pos", 7), ("robot0_joint_pos_cos", 7), ("robot
 """``agent_pos`` as robomimic obs keys and widths, in order (the Robomimic env's AGENT_POS_KEYS)."""
 SUBSTITUTES = {"robot0_eef_quat_site": "robot0_eef_quat"}
 SIGNALS = (("reward", "rewards"), ("done", "dones"))
+IMAGE_SUFFIX = "_image"
+"""robomimic's name of a camera's images: ``obs/<camera>_image``."""
 
 
 def _h5py():
@@ -60,8 +63,8 @@ def _obs_names(task: str) -> dict[str, str]:
     """Store key -> robomimic obs key, for the keys that map one to one."""
     spec = get_task(task)
     if spec.family == "robomimic":
-        return {"environment_state": "object", "img": f"{spec.camera}_image"}
-    return {"agent_pos": "agent_pos", "environment_state": "environment_state", "img": f"{spec.camera}_image"}
+        return {"environment_state": "object", "img": spec.camera + IMAGE_SUFFIX}
+    return {"agent_pos": "agent_pos", "environment_state": "environment_state", "img": spec.camera + IMAGE_SUFFIX}
 
 
 def _demo_names(data) -> list[str]:
@@ -89,11 +92,14 @@ def _episode(demo, task: str, flip: bool, substituted: set[str], where: str) -> 
                 substituted.add(name)
             parts.append(np.asarray(obs[source], dtype=np.float32).reshape(len(episode["action"]), -1))
         episode["agent_pos"] = np.concatenate(parts, axis=1)
+    for name in obs:  # the other cameras
+        if name.endswith(IMAGE_SUFFIX) and name != names["img"]:
+            names[EXTRA_CAMERA_PREFIX + name[:-len(IMAGE_SUFFIX)]] = name
     for key, name in names.items():
         if name in obs:
             value = np.asarray(obs[name])
-            episode[key] = (value[:, ::-1] if flip else value).copy() if key == "img" else value.astype(np.float32)
-        elif key != "img":
+            episode[key] = (value[:, ::-1] if flip else value).copy() if is_image_key(key) else value.astype(np.float32)
+        elif not is_image_key(key):
             raise UsageError(f"{where} has no obs/{name} (the store's {key})")
     return episode
 
@@ -123,7 +129,8 @@ def import_robomimic(path: str | Path, task: str, flip_images: bool = True, imag
         episodes = [_episode(data[n], task, flip_images, substituted, f"{path} data/{n}") for n in names]
     if not images:
         for episode in episodes:
-            episode.pop("img", None)
+            for key in [k for k in episode if is_image_key(k)]:
+                del episode[key]
     store = EpisodeStore.from_episodes(episodes)
     store.attrs.update(task=task, seed=0, camera=spec.camera if "img" in store.data else None,
                        stats=compute_stats(store.data, LOWDIM_KEYS),
@@ -142,6 +149,7 @@ def export_robomimic(store: EpisodeStore, path: str | Path, flip_images: bool = 
         raise UsageError("the store names no task (attrs['task']); robomimic export needs it for the key mapping")
     spec = get_task(task)
     names = _obs_names(task)
+    names.update({EXTRA_CAMERA_PREFIX + c: c + IMAGE_SUFFIX for c in store.extra_cameras()})
     if spec.family == "robomimic":
         width = sum(w for _, w in AGENT_POS_PARTS)
         if store.data["agent_pos"].shape[1] != width:
@@ -175,6 +183,7 @@ def export_robomimic(store: EpisodeStore, path: str | Path, flip_images: bool = 
                 for key, h5_name in names.items():
                     if key in store.data:
                         value = store.data[key][start:end]
-                        obs.create_dataset(h5_name, data=value[:, ::-1] if key == "img" and flip_images else value)
+                        flip = flip_images and is_image_key(key)
+                        obs.create_dataset(h5_name, data=value[:, ::-1] if flip else value)
 
     return atomic_write(path, write)

@@ -8,8 +8,13 @@ exclusive end index of each episode. vita-bench writes the keys
 ``agent_pos``          proprioceptive state, (N, S) float32
 ``environment_state``  privileged object state, (N, E) float32
 ``action``             expert action, (N, D) float32
+``reward``             the environment's reward for the step's action, (N,) float32
+``img_<camera>``       with ``demos --cameras``: another camera of the task, (N, H, W, 3) uint8
 ``state``              PushT only: [agent x, y, block x, y, angle], as Diffusion Policy
 =====================  ==========================================================
+
+``reward`` and the ``img_<camera>`` keys are optional (older stores have neither); training reads
+none of them.
 
 Group attributes hold the task name, the expert's success rate and the normalization stats.
 """
@@ -35,6 +40,15 @@ LOWDIM_KEYS = ("agent_pos", "environment_state", "action")
 REQUIRED_KEYS = ("action", "agent_pos", "environment_state")
 STATS_FIELDS = ("mean", "std", "min", "max")
 _DIM_NAMES = {"action": "action dim", "agent_pos": "state dim", "environment_state": "env state dim"}
+EXTRA_CAMERA_PREFIX = "img_"
+"""``data/img_<camera>``: images of a camera other than the policy's (``vita-bench demos --cameras``)."""
+
+
+def is_image_key(key: str) -> bool:
+    """Whether ``data/<key>`` holds camera images: the policy's ``img`` or another camera's ``img_<camera>``."""
+    return key == "img" or key.startswith(EXTRA_CAMERA_PREFIX)
+
+
 _FINITE_ROWS = 4096
 """Rows checked for non-finite values at a time (bounds the temporary mask of a large image array)."""
 
@@ -90,16 +104,18 @@ class EpisodeStore:
         return atomic_write_dir(path, write)
 
     @classmethod
-    def load(cls, path: str | Path) -> EpisodeStore:
+    def load(cls, path: str | Path, extra_cameras: bool = True) -> EpisodeStore:
         """Read and fully validate a store; any defect is one :class:`UsageError` line naming it.
 
         A Diffusion Policy PushT replay buffer is converted to vita-bench's keys; a store without
         normalization statistics (made by hand) gets them computed over :data:`LOWDIM_KEYS`.
+        ``extra_cameras=False`` leaves the ``img_<camera>`` arrays unread (training never uses
+        them, and they can be many times the size of the rest).
         """
         path = Path(path)
         if not path.exists():
             raise UsageError(f"episode store {path} does not exist; make one with `vita-bench demos --task <T>`")
-        data, raw_ends, attrs = _read(path)
+        data, raw_ends, attrs = _read(path, extra_cameras)
         _check_finite(path, data, raw_ends)
         from vita_bench.datasets.diffusion_policy import from_diffusion_policy_pusht, is_diffusion_policy_pusht
 
@@ -148,10 +164,14 @@ class EpisodeStore:
                 raise UsageError(f"{where} holds {h}x{w} images; task {task} needs {th}x{tw} "
                                  f"(camera {task_spec.camera!r})")
 
+    def extra_cameras(self) -> list[str]:
+        """The cameras held besides the policy's ``img`` (``data/img_<camera>``), in key order."""
+        return [k[len(EXTRA_CAMERA_PREFIX):] for k in self.data if k.startswith(EXTRA_CAMERA_PREFIX)]
+
     def fingerprint(self) -> str:
         """16 hex digits identifying the episodes: sha256 over ``episode_ends`` and the low-dimensional arrays.
 
-        Images are left out (they are large); values are hashed as little-endian float64 with
+        Images and rewards are left out (large, or not trained on); values are hashed as little-endian float64 with
         their shapes, so the same numbers give the same fingerprint whatever dtype stores them.
         """
         h = hashlib.sha256()
@@ -168,7 +188,7 @@ class EpisodeStore:
 
 
 # -- reading and validation ------------------------------------------------------------------------
-def _read(path: Path) -> tuple[dict[str, np.ndarray], np.ndarray, dict]:
+def _read(path: Path, extra_cameras: bool = True) -> tuple[dict[str, np.ndarray], np.ndarray, dict]:
     where = f"episode store {path}"
     try:
         root = zarr.open_group(str(path), mode="r")
@@ -182,7 +202,7 @@ def _read(path: Path) -> tuple[dict[str, np.ndarray], np.ndarray, dict]:
         raise UsageError(f"{where} is corrupt: it has no meta/episode_ends")
     data = {}
     try:
-        names = list(root["data"].array_keys())
+        names = [n for n in root["data"].array_keys() if extra_cameras or not n.startswith(EXTRA_CAMERA_PREFIX)]
     except Exception as exc:
         raise UsageError(f"{where} is unreadable ({type(exc).__name__}: {_one_line(exc)})") from exc
     for name in [*names, None]:
@@ -234,10 +254,10 @@ def _check_layout(path: Path, data: dict[str, np.ndarray], raw_ends: np.ndarray)
         if length != n:
             raise UsageError(f"{where} data/{key} has {length} steps but data/action has {n}; every data/ array "
                              "needs one row per step")
-    if "img" in data:
-        img = data["img"]
+    for key in filter(is_image_key, data):
+        img = data[key]
         if img.dtype != np.uint8 or img.ndim != 4 or img.shape[-1] != 3:
-            raise UsageError(f"{where} data/img is {img.dtype} {img.shape}; expected uint8 (N, H, W, 3)")
+            raise UsageError(f"{where} data/{key} is {img.dtype} {img.shape}; expected uint8 (N, H, W, 3)")
     if raw_ends.ndim != 1 or not np.issubdtype(raw_ends.dtype, np.integer):
         raise UsageError(f"{where} meta/episode_ends is {raw_ends.dtype} {raw_ends.shape}; expected a 1-D integer "
                          "array of episode end indices")

@@ -42,7 +42,14 @@ class TaskSpec:
     """Per-step ``info`` keys whose episode maximum the evaluator reports (e.g. ``coverage``)."""
     store_info_keys: tuple[str, ...] = ()
     """Per-step ``info`` keys the demo store keeps beside the observation (PushT: ``state``)."""
+    scene_cameras: tuple[str, ...] = ()
+    """Every camera of the scene, in the model's order (``demos --cameras all``); empty: ``camera`` only."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def cameras(self) -> tuple[str, ...]:
+        """The cameras ``vita-bench demos --cameras`` can record: the scene's, or the default one alone."""
+        return self.scene_cameras or (self.camera,)
 
     @property
     def policy_crop_shape(self) -> tuple[int, int]:

@@ -41,6 +41,8 @@ _COMMON = dict(
     fps=25.0 / 3.0,
     max_episode_steps=125,
     camera="zed_cam_left",
+    scene_cameras=("overhead_cam", "worms_eye_cam", "teleoperator_pov", "collaborator_pov", "wrist_cam_left",
+                   "wrist_cam_right", "zed_cam_left", "zed_cam_right"),
     image_size=(240, 320),
     crop_shape=(224, 308),  # the VITA configs: resize to 240x320, random-crop 224x308
     default_train_steps=2000,

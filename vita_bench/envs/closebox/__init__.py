@@ -18,6 +18,7 @@ CLOSEBOX = register_task(
         fps=20.0,
         max_episode_steps=200,
         camera="head_cam",
+        scene_cameras=("head_cam", "front"),
         image_size=(128, 128),
         paper_demos=200,
         default_train_steps=2000,

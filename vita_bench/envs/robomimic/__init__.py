@@ -14,6 +14,7 @@ _COMMON = dict(
     env_state_dim=14,
     fps=20.0,
     camera="agentview",
+    scene_cameras=("frontview", "birdview", "agentview", "robot0_robotview", "robot0_eye_in_hand"),
     image_size=(84, 84),
     default_train_steps=2000,
 )
