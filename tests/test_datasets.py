@@ -114,7 +114,8 @@ def test_demos_depend_on_episode_seeds_only_not_on_workers():
     two, _ = generate_demos("PushT", 3, seed=0, with_images=False, progress=False, workers=2)
     later, _ = generate_demos("PushT", 2, seed=1, with_images=False, progress=False, workers=2)
     assert report.kept == 3 and one.attrs["attempts"] == two.attrs["attempts"]
-    for key in ("action", "agent_pos", "environment_state"):
+    assert set(one.data) == {"action", "agent_pos", "environment_state", "reward", "state"}
+    for key in one.data:
         np.testing.assert_array_equal(one.data[key], two.data[key])
     ends = one.episode_ends
     np.testing.assert_array_equal(one.data["action"][ends[0]:], later.data["action"])  # seeds 1, 2

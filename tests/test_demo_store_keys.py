@@ -9,7 +9,7 @@ from cli_helpers import one_error_line, vita_state
 from vita_bench.cli import main
 from vita_bench.datasets.sampler import WindowSampler
 from vita_bench.datasets.store import EpisodeStore
-from vita_bench.envs import get_task, make_env
+from vita_bench.envs import TASKS, get_task, make_env
 
 
 def test_cameras_and_rewards_of_an_av_aloha_store(workdir):
@@ -29,10 +29,15 @@ def test_cameras_and_rewards_of_an_av_aloha_store(workdir):
     assert np.array_equal(obs["pixels"]["wrist_cam_left"], extra[0])
     env.close()
     env = make_env("CubeTransfer", render_pixels=False)
-    env.reset(seed=store.attrs["seed"])
-    rewards = [env.step(a)[1] for a in store.data["action"]]
+    obs, _ = env.reset(seed=store.attrs["seed"])
+    states, rewards = [obs["agent_pos"]], []
+    for action in store.data["action"]:
+        obs, reward, *_ = env.step(action)
+        states.append(obs["agent_pos"])
+        rewards.append(reward)
     env.close()
     assert np.array_equal(np.asarray(rewards, np.float32), store.data["reward"]) and max(rewards) > 0
+    assert np.array_equal(np.asarray(states[:-1]), store.data["agent_pos"])  # rendering changed no state
 
     # Training reads the store without the extra camera, and its identity is the same.
     lean = EpisodeStore.load(workdir / "cams.zarr", extra_cameras=False)
@@ -49,7 +54,8 @@ def test_camera_names_are_checked(workdir, capsys):
 
 
 def test_scene_cameras_are_the_models():
-    for task in ("CubeTransfer", "PourTestTube", "CloseBox"):
+    """What ``--cameras all`` records (the robomimic tasks are checked in tests/envs/test_robomimic.py)."""
+    for task in [t for t, spec in TASKS.items() if spec.family in ("av_aloha", "closebox")]:
         model = make_env(task, render_pixels=False).unwrapped._camera_model
         assert get_task(task).cameras == tuple(model.camera(i).name for i in range(model.ncam)), task
 

@@ -31,6 +31,7 @@ def robomimic_file(path, rng, with_site=False):
                     demo[f"obs/{name}"] = rng.normal(size=(n, width))
             demo["obs/object"] = rng.normal(size=(n, 14))
             demo["obs/agentview_image"] = rng.integers(0, 256, (n, 84, 84, 3), dtype=np.uint8)
+            demo["obs/robot0_eye_in_hand_image"] = rng.integers(0, 256, (n, 84, 84, 3), dtype=np.uint8)
     return path
 
 
@@ -45,6 +46,8 @@ def test_import_maps_keys_and_trains(workdir, capsys):
         demo = f["data/demo_1"]
         start = LENGTHS[0]
         assert np.array_equal(store.data["img"][start:], demo["obs/agentview_image"][:][:, ::-1])  # flipped upright
+        assert np.array_equal(store.data["img_robot0_eye_in_hand"][start:],
+                              demo["obs/robot0_eye_in_hand_image"][:][:, ::-1])
         assert np.array_equal(store.data["agent_pos"][start:, 35:39], demo["obs/robot0_eef_quat"][:].astype(np.float32))
         assert np.array_equal(store.data["reward"][start:], demo["rewards"][:].astype(np.float32))
 
@@ -61,7 +64,8 @@ def test_store_to_hdf5_to_store_is_exact(tmp_path):
     export_robomimic(original, tmp_path / "b.hdf5")
     again = import_robomimic(tmp_path / "b.hdf5", "Can")
     assert np.array_equal(again.episode_ends, original.episode_ends)
-    assert set(again.data) == set(original.data) == {"action", "agent_pos", "environment_state", "img", "reward", "done"}
+    assert set(again.data) == set(original.data) == {"action", "agent_pos", "environment_state", "img", "reward", "done",
+                                                     "img_robot0_eye_in_hand"}
     for key, value in original.data.items():
         assert again.data[key].dtype == value.dtype and np.array_equal(again.data[key], value), key
 
@@ -82,21 +86,23 @@ def test_store_to_lerobot_v3_to_store(tmp_path, pusht_store_path):
 
     original = EpisodeStore.load(pusht_store_path)
     original.data["reward"] = np.random.default_rng(0).random(original.n_steps).astype(np.float32)
+    original.data["img_side"] = original.data["img"][:, ::-1].copy()  # another camera (as demos --cameras)
     export_lerobot(original, tmp_path / "lerobot")
     info = json.loads((tmp_path / "lerobot" / "meta" / "info.json").read_text())
     assert info["codebase_version"] == "v3.0" and info["total_frames"] == original.n_steps
     assert {"observation.state", "observation.environment_state", "action", "observation.images.top",
-            "next.reward", "vita_bench.state"} <= set(info["features"])
+            "observation.images.side", "next.reward", "vita_bench.state"} <= set(info["features"])
     episodes = pq.read_table(tmp_path / "lerobot" / "meta" / "episodes" / "chunk-000" / "file-000.parquet")
     assert episodes.column("dataset_to_index").to_pylist() == original.episode_ends.tolist()
 
     again = import_lerobot(tmp_path / "lerobot", "PushT")
     assert np.array_equal(again.episode_ends, original.episode_ends) and set(again.data) == set(original.data)
     for key, value in original.data.items():
-        if key != "img":
+        if key not in ("img", "img_side"):
             assert again.data[key].dtype == value.dtype and np.array_equal(again.data[key], value), key
-    error = np.abs(again.data["img"].astype(int) - original.data["img"].astype(int))
-    assert again.data["img"].shape == original.data["img"].shape and error.max() <= 4 and error.mean() < 1
+    for key in ("img", "img_side"):
+        error = np.abs(again.data[key].astype(int) - original.data[key].astype(int))
+        assert again.data[key].shape == original.data[key].shape and error.max() <= 4 and error.mean() < 1, key
 
 
 def test_lerobot_cli_round_trip(workdir, pusht_store_path, capsys):

@@ -113,6 +113,12 @@ def test_seed_reproduces_placement(can_env, square_env):
         assert np.abs(c["environment_state"][:3]).sum() > 0  # relative pose filled in at reset
 
 
+def test_scene_cameras_are_the_models(can_env, square_env):
+    for env, task in ((can_env, "Can"), (square_env, "Square")):
+        model = env._camera_model  # what `demos --cameras all` records
+        assert get_task(task).cameras == tuple(model.camera(i).name for i in range(model.ncam))
+
+
 def test_can_success_rule(can_env):
     can_env.reset(seed=0)
     rs = can_env.robosuite_env

@@ -14,7 +14,6 @@ _COMMON = dict(
     env_state_dim=14,
     fps=20.0,
     camera="agentview",
-    scene_cameras=("frontview", "birdview", "agentview", "robot0_robotview", "robot0_eye_in_hand"),
     image_size=(84, 84),
     default_train_steps=2000,
 )
@@ -26,6 +25,7 @@ CAN = register_task(
         expert_entry_point="vita_bench.envs.robomimic.expert:CanExpert",
         max_episode_steps=200,
         paper_demos=192,
+        scene_cameras=("frontview", "birdview", "agentview", "robot0_robotview", "robot0_eye_in_hand"),
         **_COMMON,
     )
 )
@@ -37,6 +37,7 @@ SQUARE = register_task(
         expert_entry_point="vita_bench.envs.robomimic.expert:SquareExpert",
         max_episode_steps=400,
         paper_demos=175,
+        scene_cameras=("frontview", "birdview", "agentview", "sideview", "robot0_robotview", "robot0_eye_in_hand"),
         **_COMMON,
     )
 )
