@@ -4,8 +4,8 @@
 from __future__ import annotations
 
 import numpy as np
-
 from cli_helpers import one_error_line, vita_state
+
 from vita_bench.cli import main
 from vita_bench.datasets.sampler import WindowSampler
 from vita_bench.datasets.store import EpisodeStore

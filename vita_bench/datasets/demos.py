@@ -17,10 +17,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from vita_bench.datasets.normalization import compute_stats
-from vita_bench.datasets.store import EXTRA_CAMERA_PREFIX, LOWDIM_KEYS, EpisodeStore, is_image_key
+from vita_bench.datasets.store import (
+    EXTRA_CAMERA_PREFIX,
+    LOWDIM_KEYS,
+    EpisodeStore,
+    is_image_key,
+)
 from vita_bench.envs import get_task, make_env, make_expert
-from vita_bench.errors import UsageError
 from vita_bench.envs.processes import worker_start_method
+from vita_bench.errors import UsageError
 from vita_bench.progress import progress_bar
 from vita_bench.stats import wilson_interval
 
@@ -154,7 +159,8 @@ def recorded_episodes(
     else:
         # a worker that dies raises BrokenProcessPool here instead of hanging the run
         context = multiprocessing.get_context(worker_start_method())
-        with ProcessPoolExecutor(workers, context, initializer=_init_worker, initargs=(task, with_images, extra_cameras)) as pool:
+        with ProcessPoolExecutor(workers, context, initializer=_init_worker,
+                                 initargs=(task, with_images, extra_cameras)) as pool:
             try:
                 yield pool.map(_record_in_worker, seeds)
             finally:

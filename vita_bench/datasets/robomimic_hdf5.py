@@ -34,7 +34,12 @@ from pathlib import Path
 import numpy as np
 
 from vita_bench.datasets.normalization import compute_stats
-from vita_bench.datasets.store import EXTRA_CAMERA_PREFIX, LOWDIM_KEYS, EpisodeStore, is_image_key
+from vita_bench.datasets.store import (
+    EXTRA_CAMERA_PREFIX,
+    LOWDIM_KEYS,
+    EpisodeStore,
+    is_image_key,
+)
 from vita_bench.envs import get_task
 from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write

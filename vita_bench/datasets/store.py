@@ -40,6 +40,8 @@ LOWDIM_KEYS = ("agent_pos", "environment_state", "action")
 REQUIRED_KEYS = ("action", "agent_pos", "environment_state")
 STATS_FIELDS = ("mean", "std", "min", "max")
 _DIM_NAMES = {"action": "action dim", "agent_pos": "state dim", "environment_state": "env state dim"}
+_FINITE_ROWS = 4096
+"""Rows checked for non-finite values at a time (bounds the temporary mask of a large image array)."""
 EXTRA_CAMERA_PREFIX = "img_"
 """``data/img_<camera>``: images of a camera other than the policy's (``vita-bench demos --cameras``)."""
 
@@ -47,10 +49,6 @@ EXTRA_CAMERA_PREFIX = "img_"
 def is_image_key(key: str) -> bool:
     """Whether ``data/<key>`` holds camera images: the policy's ``img`` or another camera's ``img_<camera>``."""
     return key == "img" or key.startswith(EXTRA_CAMERA_PREFIX)
-
-
-_FINITE_ROWS = 4096
-"""Rows checked for non-finite values at a time (bounds the temporary mask of a large image array)."""
 
 
 @dataclass
@@ -171,8 +169,9 @@ class EpisodeStore:
     def fingerprint(self) -> str:
         """16 hex digits identifying the episodes: sha256 over ``episode_ends`` and the low-dimensional arrays.
 
-        Images and rewards are left out (large, or not trained on); values are hashed as little-endian float64 with
-        their shapes, so the same numbers give the same fingerprint whatever dtype stores them.
+        Images (large), rewards and the other per-step keys are left out, so recording more of an
+        episode keeps its identity; values are hashed as little-endian float64 with their shapes,
+        so the same numbers give the same fingerprint whatever dtype stores them.
         """
         h = hashlib.sha256()
         ends = np.ascontiguousarray(self.episode_ends, dtype="<i8")
