@@ -25,6 +25,7 @@ CAN = register_task(
         expert_entry_point="vita_bench.envs.robomimic.expert:CanExpert",
         max_episode_steps=200,
         paper_demos=192,
+        scene_cameras=("frontview", "birdview", "agentview", "robot0_robotview", "robot0_eye_in_hand"),
         **_COMMON,
     )
 )
@@ -36,6 +37,7 @@ SQUARE = register_task(
         expert_entry_point="vita_bench.envs.robomimic.expert:SquareExpert",
         max_episode_steps=400,
         paper_demos=175,
+        scene_cameras=("frontview", "birdview", "agentview", "sideview", "robot0_robotview", "robot0_eye_in_hand"),
         **_COMMON,
     )
 )
