@@ -263,11 +263,42 @@ def cmd_demos(args) -> int:
     return 0
 
 
+def _without_nproc(argv: list[str]) -> list[str]:
+    """The command line the ranks of ``--nproc`` run: the same, less ``--nproc N``."""
+    out, skip = [], False
+    for arg in argv:
+        if skip:
+            skip = False
+        elif arg == "--nproc":
+            skip = True
+        elif not arg.startswith("--nproc="):
+            out.append(arg)
+    return out
+
+
 def cmd_train(args) -> int:
-    from vita_bench.pipeline import train_run
+    from vita_bench.pipeline import prepare_ranks, train_run
+    from vita_bench.training.distributed import World, relaunch
 
     run = _plan(args)
-    result = train_run(run, args.data, args.runs, _train_options(args), _execution(args), args.run_dir)
+    world = World.from_env()
+    if args.nproc > 1:
+        if world.distributed:
+            raise UsageError("--nproc starts its own processes; under torchrun leave it out (torchrun's "
+                             "--nproc_per_node chooses them)")
+        prepare_ranks(run, args.nproc, args.data, args.runs, _execution(args), args.run_dir)
+        code = relaunch(args.nproc, _without_nproc(args.argv))
+        if code:
+            print(f"vita-bench: error: training in {args.nproc} processes failed (torchrun exit code {code}; "
+                  "the failing rank's error is above)", file=sys.stderr)
+        return code
+    execution = _execution(args)
+    if not world.is_main:  # rank 0 speaks for the run
+        execution.progress = False
+    say = print if world.is_main else (lambda _: None)
+    result = train_run(run, args.data, args.runs, _train_options(args), execution, args.run_dir, say)
+    if not world.is_main:
+        return 0
     print(f"trained {result.trained} steps in {result.seconds:.0f} s (run at step {result.steps} of "
           f"{run.spec.steps}); checkpoint {result.last}"
           + (f"; best periodic success {result.best_success:.0%}" if result.best_success is not None else ""))
@@ -576,6 +607,9 @@ def build_parser() -> argparse.ArgumentParser:
     _add_execution_args(p)
     p.add_argument("--eval-every", type=nonnegative_int, default=200,
                    help="steps between periodic evaluations (0: off)")
+    p.add_argument("--nproc", type=positive_int, default=1,
+                   help="data-parallel training processes on this machine (torchrun; NCCL on GPUs, gloo on "
+                        "CPUs); --batch-size stays the global batch and must divide by it")
     p.set_defaults(func=cmd_train)
 
     p = sub.add_parser("eval", help="evaluate (success, latency, memory) -> results store",
@@ -705,24 +739,33 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _speaker() -> str:
+    """Who prints an error line: ``vita-bench``, or ``vita-bench (rank R)`` in a multi-process run."""
+    if os.environ.get("WORLD_SIZE", "1") not in ("", "1") and "RANK" in os.environ:
+        return f"vita-bench (rank {os.environ['RANK']})"
+    return "vita-bench"
+
+
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("MUJOCO_GL", "egl")
     parser = build_parser()
     args = parser.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
+    who = _speaker()
     try:
         return args.func(args)
     except PluginError as exc:
-        print(f"vita-bench: plugin error: {exc}", file=sys.stderr)
+        print(f"{who}: plugin error: {exc}", file=sys.stderr)
         return 3
     except UsageError as exc:
-        print(f"vita-bench: error: {exc}", file=sys.stderr)
+        print(f"{who}: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # a disk that filled up or a path that vanished mid-run: still one line
         where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
-        print(f"vita-bench: error: {exc.strerror or exc}{where}", file=sys.stderr)
+        print(f"{who}: error: {exc.strerror or exc}{where}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("vita-bench: interrupted; checkpoints and results written so far are kept", file=sys.stderr)
+        print(f"{who}: interrupted; checkpoints and results written so far are kept", file=sys.stderr)
         return 130
 
 

@@ -209,6 +209,21 @@ def train_run(run: PlannedRun, data_root: str | Path, runs_root: str | Path, opt
                  progress=execution.progress, say=say)
 
 
+def prepare_ranks(run: PlannedRun, nproc: int, data_root: str | Path, runs_root: str | Path, execution: Execution,
+                  directory: str | Path | None = None, say: Say = print) -> None:
+    """What ``nproc`` training processes of the run would each refuse, refused once here (one line),
+    and the run's demos made once, before they start."""
+    from vita_bench.fileio import check_writable, locked
+    from vita_bench.training.distributed import check_batch_size
+
+    check_batch_size(run.spec.batch_size, nproc)
+    directory = Path(directory) if directory is not None else run_dir(run.spec, runs_root)
+    complete_checkpoint(run, directory)  # another run's last.pt there is refused
+    with locked(check_writable(directory / "last.pt"), blocking=False):  # in use by another process: refused
+        pass
+    ensure_demos(run, data_root, execution, say)
+
+
 def ensure_checkpoint(run: PlannedRun, data_root: str | Path, runs_root: str | Path, options: TrainOptions,
                       execution: Execution, directory: str | Path | None = None, say: Say = print) -> Path:
     """The run's complete ``last.pt``; trains the run (saying so, with its budget) when it has none."""

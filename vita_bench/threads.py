@@ -10,7 +10,9 @@ with two. So:
 - training, and policy inference during rollouts: half the CPUs this process may run on (at least
   1), leaving the rest to the environment and demo worker processes that run beside it. The count
   depends on the machine only, never on its load at the moment: a different thread count can round
-  a reduction differently, and a run resumed on the same machine must be the run it would have been;
+  a reduction differently, and a run resumed on the same machine must be the run it would have been.
+  The training processes of one data-parallel run share that half (``vita-bench train --nproc N``
+  sets ``OMP_NUM_THREADS`` to it for its ranks);
 - ``OMP_NUM_THREADS``, when set, is the user's choice and wins over the second rule.
 """
 
@@ -29,12 +31,13 @@ def usable_cpus() -> int:
     return os.cpu_count() or 1
 
 
-def work_threads() -> int:
-    """Intra-op threads for training and rollout inference (see the module docstring)."""
+def work_threads(processes: int = 1) -> int:
+    """Intra-op threads for training and rollout inference (see the module docstring), per process
+    when ``processes`` training processes share this machine."""
     user = os.environ.get("OMP_NUM_THREADS", "")
     if user.isdigit() and int(user) > 0:
         return int(user)
-    return max(1, usable_cpus() // 2)
+    return max(1, usable_cpus() // 2 // processes)
 
 
 @contextlib.contextmanager

@@ -60,20 +60,22 @@ class WindowSampler:
             out["image"] = np.asarray(self.images[t0])
         return out
 
-    def batch_at(self, step: int, batch_size: int, seed: int) -> dict[str, np.ndarray]:
+    def batch_at(self, step: int, batch_size: int, seed: int, rank: int = 0, world: int = 1) -> dict[str, np.ndarray]:
         """The batch of training step ``step``: epochs are permutations seeded by ``(seed, epoch)``.
 
         A function of its arguments alone, so a resumed run draws exactly the batches the
-        uninterrupted run would have (a store smaller than a batch gives the whole store).
+        uninterrupted run would have (a store smaller than a batch gives the whole store). In a
+        ``world``-process run, rank ``rank`` loads rows ``rank::world`` of the step's global batch.
         """
         per_epoch = max(len(self) // batch_size, 1)
         epoch, index = divmod(step, per_epoch)
         order = np.random.default_rng([seed, epoch]).permutation(len(self))
-        return self.batch(order[index * batch_size : (index + 1) * batch_size])
+        return self.batch(order[index * batch_size : (index + 1) * batch_size][rank::world])
 
-    def iterate(self, batch_size: int, seed: int, start: int = 0) -> Iterator[dict[str, np.ndarray]]:
-        """Endless batches from step ``start`` on."""
+    def iterate(self, batch_size: int, seed: int, start: int = 0, rank: int = 0,
+                world: int = 1) -> Iterator[dict[str, np.ndarray]]:
+        """Endless batches (rank ``rank``'s rows of them) from step ``start`` on."""
         step = start
         while True:
-            yield self.batch_at(step, batch_size, seed)
+            yield self.batch_at(step, batch_size, seed, rank, world)
             step += 1

@@ -40,13 +40,16 @@ class Checkpoint:
     optimizer: dict | None = None
     scheduler: dict | None = None
     rng: dict[str, Any] = field(default_factory=dict)
-    """``torch`` (CPU generator state) and ``cuda`` (one state per device) at ``step``."""
+    """``torch`` (CPU generator state) and ``cuda`` (one state per device) at ``step``; a
+    multi-process run adds ``ranks``, the same of ranks 1, 2, ... in order."""
     best_success: float | None = None
     """Best periodic evaluation success rate so far, with its episode count and step."""
     best_episodes: int = 0
     best_step: int | None = None
     periodic_eval: dict[str, int] | None = None
     """The periodic evaluation protocol: ``every``, ``episodes``, ``eval_seed``."""
+    world_size: int = 1
+    """Processes that trained the last steps (data-parallel ranks): how it ran, not which run it is."""
     vita_bench_version: str = __version__
 
     def to_payload(self) -> dict[str, Any]:

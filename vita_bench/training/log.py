@@ -1,6 +1,7 @@
 """What a training run writes besides checkpoints: ``train_log.csv``, ``config.json``, TensorBoard events.
 
-``train_log.csv`` has the columns ``step, loss, lr, steps_per_s, eval_success`` and one
+``train_log.csv`` has the columns ``step, loss, lr, steps_per_s, eval_success, world_size`` (the
+processes that trained the row's steps; the loss is the mean over all of them) and one
 ``loss_<term>`` column per named loss term of the policy (each the mean over the logging window,
 as ``loss`` is). The term columns are fixed by the first row; a term that appears later widens
 the file (rewritten atomically). A resumed run first cuts the rows past its checkpoint.
@@ -18,7 +19,7 @@ from vita_bench.fileio import atomic_write
 from vita_bench.provenance import git_commit, package_versions
 from vita_bench.runspec import RunSpec
 
-BASE_COLUMNS = ["step", "loss", "lr", "steps_per_s", "eval_success"]
+BASE_COLUMNS = ["step", "loss", "lr", "steps_per_s", "eval_success", "world_size"]
 TERM_PREFIX = "loss_"
 LOG_KINDS = ("csv", "tensorboard")
 
@@ -44,8 +45,9 @@ def _rewrite(path: Path, columns: list[str], rows: list[dict[str, str]]) -> None
 class TrainLog:
     """The run's ``train_log.csv`` (and, with ``tensorboard_dir``, TensorBoard scalars), from ``start``."""
 
-    def __init__(self, path: str | Path, start: int, tensorboard_dir: str | Path | None = None):
+    def __init__(self, path: str | Path, start: int, tensorboard_dir: str | Path | None = None, world_size: int = 1):
         self.path = Path(path)
+        self.world_size = world_size
         columns, rows = _read(self.path)
         kept = [r for r in rows if (r.get("step") or "").isdigit() and int(r["step"]) <= start]
         if columns is not None and len(kept) < len(rows):  # a killed run's rows past its checkpoint are redone
@@ -64,6 +66,7 @@ class TrainLog:
               terms: dict[str, float]) -> None:
         row = {"step": str(step), "loss": f"{loss:.6f}", "lr": f"{lr:.3e}", "steps_per_s": f"{steps_per_s:.2f}",
                "eval_success": "" if eval_success is None else f"{eval_success:.4f}",
+               "world_size": str(self.world_size),
                **{TERM_PREFIX + k: f"{v:.6g}" for k, v in terms.items()}}
         if self.columns is None or not set(row) <= set(self.columns):
             self._widen([*(self.columns or BASE_COLUMNS), *(k for k in row if k not in (self.columns or BASE_COLUMNS))])
@@ -98,9 +101,9 @@ class TrainLog:
 
 
 def write_config(run_dir: str | Path, spec: RunSpec, config: dict[str, Any], options: dict[str, Any],
-                 demo_fingerprint: str) -> Path:
+                 demo_fingerprint: str, world_size: int = 1) -> Path:
     """``run_dir/config.json``: the run identity, resolved policy config, training options, demo set,
-    package versions and git commit, written atomically."""
+    the processes training it, package versions and git commit, written atomically."""
     document = {
         "run_id": spec.run_id,
         "name": spec.name,
@@ -108,6 +111,7 @@ def write_config(run_dir: str | Path, spec: RunSpec, config: dict[str, Any], opt
         "config": config,
         "train_options": options,
         "demo_fingerprint": demo_fingerprint,
+        "world_size": world_size,
         "versions": package_versions(),
         "git": git_commit(),
     }

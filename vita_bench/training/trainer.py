@@ -7,10 +7,15 @@ the best periodic evaluation), ``train_log.csv`` and ``config.json`` (see :mod:`
 A resumed run is the run it would have been: batches are a function of (seed, step), the torch
 RNG state is saved in every checkpoint, and periodic evaluations run under a forked RNG (their
 own per-episode noise streams), so they never touch the training stream.
+
+Under ``torchrun`` the run trains data-parallel (:mod:`vita_bench.training.distributed`): each
+rank loads its rows of the step's global batch, rank 0 alone owns the run directory, and every
+rank's RNG state is in ``last.pt``, so a resumed multi-process run is the uninterrupted one too.
 """
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import random
 import time
@@ -30,6 +35,7 @@ from vita_bench.progress import progress_bar
 from vita_bench.runspec import RunSpec
 from vita_bench.threads import compute_threads
 from vita_bench.training.checkpoint import Checkpoint
+from vita_bench.training.distributed import World, check_batch_size, data_parallel, join, seed_rank
 from vita_bench.training.ema import EMA
 from vita_bench.training.log import TrainLog, write_config
 from vita_bench.training.schedule import make_optimizer, warmup_cosine
@@ -119,31 +125,61 @@ def train(
     """Train (or resume) the run ``spec`` with policy config ``config`` on ``store``.
 
     The run directory is locked while it trains: a second process training the same directory is
-    refused with one line instead of interleaving checkpoints.
+    refused with one line instead of interleaving checkpoints. Launched by ``torchrun``, each rank
+    calls this; rank 0 takes the lock, writes, prints and evaluates (``device`` ``cuda`` is then
+    each rank's ``cuda:LOCAL_RANK``).
     """
     run_dir = Path(run_dir)
+    world = World.from_env()
+    check_batch_size(spec.batch_size, world.size)
+    if not world.is_main:
+        progress, say = False, lambda _: None
     paths = run_dir / "last.pt", run_dir / "best.pt", run_dir / "train_log.csv", run_dir / "config.json"
-    for path in paths:
-        check_writable(path)  # before any step, not at the first checkpoint
-    with locked(paths[0], blocking=False):
-        for path in paths:  # under the lock any temporary file is a killed writer's
-            remove_stale_temps(path, older_than=float("inf"))
+    if world.is_main:
+        for path in paths:
+            check_writable(path)  # before any step, not at the first checkpoint
+    device = join(world, device)
+    with locked(paths[0], blocking=False) if world.is_main else contextlib.nullcontext():
+        if world.is_main:
+            for path in paths:  # under the lock any temporary file is a killed writer's
+                remove_stale_temps(path, older_than=float("inf"))
+        world.barrier()  # the other ranks read last.pt once rank 0 owns the directory
         with compute_threads(device):  # the README's thread rule (vita_bench.threads)
-            return _train(spec, config, store, run_dir, options or TrainOptions(), device, periodic_eval, progress, say)
+            return _train(spec, config, store, run_dir, options or TrainOptions(), device, periodic_eval,
+                          progress, say, world)
 
 
-def _train(spec, config, store, run_dir, options, device, periodic_eval, progress, say) -> TrainResult:
+def _resume_rng(ckpt: Checkpoint, world: World, seed: int, device: torch.device, say) -> None:
+    """This rank's RNG state from ``ckpt``; ranks the checkpoint has no state for (it was trained
+    with fewer processes) draw a new stream seeded from (seed, rank, step)."""
+    ranks = ckpt.rng.get("ranks") or []
+    if world.size != ckpt.world_size:
+        say(f"resuming with {world.size} processes; the checkpoint was trained with {ckpt.world_size}")
+    if world.is_main:
+        _set_rng_state(ckpt.rng, device)
+    elif world.rank <= len(ranks):
+        _set_rng_state(ranks[world.rank - 1], device)
+    else:
+        seed_rank(seed, world.rank, ckpt.step)
+
+
+def _train(spec, config, store, run_dir, options, device, periodic_eval, progress, say, world) -> TrainResult:
     last_path, best_path, log_path = run_dir / "last.pt", run_dir / "best.pt", run_dir / "train_log.csv"
     seed_everything(spec.seed)
 
     stats = store.attrs["stats"]
     fingerprint = store.fingerprint()
     runner = build_runner(spec.policy, spec.task, spec.obs_mode, stats, config=config).to(device)
+    seed_rank(spec.seed, world.rank)  # after the weights: the ranks build the same model, then draw their own noise
     policy = runner.policy
+    sampler = WindowSampler(store, spec.obs_mode, policy.spec.horizon, policy.spec.n_action_steps)
+    if world.distributed and len(sampler) < spec.batch_size:
+        raise UsageError(f"the demo store has {len(sampler)} training windows, fewer than the global batch "
+                         f"{spec.batch_size}: {world.size} processes need full batches; lower --batch-size")
     config_dict = dataclasses.asdict(config)
     optimizer = make_optimizer(policy)
     scheduler = warmup_cosine(optimizer, config.warmup_steps, spec.steps)
-    ema = EMA(runner, config.ema_max_decay) if config.ema else None
+    ema = EMA(runner, config.ema_max_decay) if config.ema and world.is_main else None  # rank 0 evaluates and saves
     start, best = 0, {"best_success": None, "best_episodes": 0, "best_step": None}
     periodic = ({"every": options.eval_every, "episodes": options.eval_episodes, "eval_seed": options.eval_seed}
                 if options.eval_every and periodic_eval is not None else None)
@@ -160,7 +196,7 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
         scheduler.load_state_dict(ckpt.scheduler)
         if ema is not None and ckpt.ema:
             ema.load_state_dict(ckpt.ema)
-        _set_rng_state(ckpt.rng, device)
+        _resume_rng(ckpt, world, spec.seed, device, say)
         start = ckpt.step
         best = {"best_success": ckpt.best_success, "best_episodes": ckpt.best_episodes, "best_step": ckpt.best_step}
         if start >= spec.steps:
@@ -168,20 +204,22 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
             return TrainResult(run_dir, last_path, best_path if best_path.exists() else None, ckpt.best_success,
                                start, 0, 0.0)
         say(f"resuming {run_dir} from step {start} of {spec.steps}")
-    write_config(run_dir, spec, config_dict, dataclasses.asdict(options), fingerprint)
+    if world.is_main:
+        write_config(run_dir, spec, config_dict, dataclasses.asdict(options), fingerprint, world.size)
 
-    def checkpoint(step: int, weights: PolicyRunner, path: Path) -> None:
+    def checkpoint(step: int, weights: PolicyRunner, path: Path, rng: dict) -> None:
         Checkpoint(
             run=spec, config=config_dict, stats=stats, model=weights.state_dict(), step=step,
             demo_fingerprint=fingerprint, ema=ema.state_dict() if ema is not None else None,
-            optimizer=optimizer.state_dict(), scheduler=scheduler.state_dict(), rng=_rng_state(device),
-            periodic_eval=periodic, **best,
+            optimizer=optimizer.state_dict(), scheduler=scheduler.state_dict(), rng=rng,
+            periodic_eval=periodic, world_size=world.size, **best,
         ).save(path)
 
-    sampler = WindowSampler(store, spec.obs_mode, policy.spec.horizon, policy.spec.n_action_steps)
-    batches = sampler.iterate(spec.batch_size, spec.seed, start)
+    batches = sampler.iterate(spec.batch_size, spec.seed, start, world.rank, world.size)
+    loss_of = data_parallel(policy, device) if world.distributed else policy.compute_loss
     eval_runner = ema.model if ema is not None else runner
-    train_log = TrainLog(log_path, start, run_dir / "tensorboard" if options.tensorboard else None)
+    train_log = (TrainLog(log_path, start, run_dir / "tensorboard" if options.tensorboard else None, world.size)
+                 if world.is_main else None)
     runner.train()
     t0 = time.perf_counter()
     window_t, window_loss, window_terms = time.perf_counter(), [], {}
@@ -190,7 +228,7 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
     try:
         for step in bar:
             batch = runner.training_batch(next(batches))
-            loss, terms = policy.compute_loss(batch)
+            loss, terms = loss_of(batch)
             if not torch.isfinite(loss):
                 raise PluginError(f"policy {spec.policy!r} produced a non-finite loss at step {step}: {terms}")
             optimizer.zero_grad(set_to_none=True)
@@ -206,26 +244,33 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
                 window_terms.setdefault(k, []).append(float(v))
             done = step + 1
             eval_success = None
-            if periodic and done % options.eval_every == 0:
+            evaluating = periodic is not None and done % options.eval_every == 0
+            if evaluating and world.is_main:  # the other ranks wait at the next step's gradient all-reduce
                 devices = [device.index or 0] if device.type == "cuda" else []
                 with torch.random.fork_rng(devices=devices):
                     eval_success, episodes = periodic_eval(eval_runner)
                 runner.train()
                 if best["best_success"] is None or eval_success > best["best_success"]:
                     best = {"best_success": eval_success, "best_episodes": episodes, "best_step": done}
-                    checkpoint(done, eval_runner, best_path)
-            if done % options.log_every == 0 or eval_success is not None or done == spec.steps:
+                    checkpoint(done, eval_runner, best_path, _rng_state(device))
+            if done % options.log_every == 0 or evaluating or done == spec.steps:
                 rate = len(window_loss) / max(time.perf_counter() - window_t, 1e-9)
-                mean_loss = float(np.mean(window_loss)) if window_loss else float("nan")
-                train_log.write(done, mean_loss, scheduler.get_last_lr()[0], rate, eval_success,
-                                {k: float(np.mean(v)) for k, v in window_terms.items()})
+                # the mean over the ranks' equal shares of the global batch: the global batch's mean
+                mean_loss, *term_means = world.mean([float(np.mean(window_loss)),
+                                                     *(float(np.mean(v)) for v in window_terms.values())], device)
+                if train_log is not None:
+                    train_log.write(done, mean_loss, scheduler.get_last_lr()[0], rate, eval_success,
+                                    dict(zip(window_terms, term_means)))
                 bar.set_postfix(loss=f"{mean_loss:.4f}", refresh=False,
                                 **({"eval": f"{eval_success:.0%}"} if eval_success is not None else {}))
                 window_t, window_loss, window_terms = time.perf_counter(), [], {}
             if done % options.checkpoint_every == 0 or done == spec.steps:
-                checkpoint(done, runner, last_path)
+                states = world.gather(_rng_state(device))
+                if world.is_main:
+                    checkpoint(done, runner, last_path, {**states[0], **({"ranks": states[1:]} if world.distributed else {})})
     finally:
         bar.close()
-        train_log.close()
+        if train_log is not None:
+            train_log.close()
     return TrainResult(run_dir, last_path, best_path if best_path.exists() else None, best["best_success"],
                        spec.steps, spec.steps - start, time.perf_counter() - t0)
