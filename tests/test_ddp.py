@@ -95,3 +95,9 @@ def test_a_global_batch_that_does_not_divide_is_one_line(workdir, pusht_store_pa
     line = one_error_line(capsys)
     assert "--batch-size 6" in line and "does not divide by 4 processes" in line and "1, 2, 3, 6" in line
     assert not (workdir / "runs").exists()
+
+
+def test_a_store_smaller_than_the_global_batch_is_one_line(workdir, pusht_store_path, capsys):
+    args = ["train", *vita_state(pusht_store_path, 2, *NO_EVAL), "--batch-size", "128", "--nproc", "2"]
+    assert main(args) == 2
+    assert "fewer than the global batch 128" in one_error_line(capsys)

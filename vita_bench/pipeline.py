@@ -213,15 +213,19 @@ def prepare_ranks(run: PlannedRun, nproc: int, data_root: str | Path, runs_root:
                   directory: str | Path | None = None, say: Say = print) -> None:
     """What ``nproc`` training processes of the run would each refuse, refused once here (one line),
     and the run's demos made once, before they start."""
+    from vita_bench.datasets.sampler import WindowSampler
     from vita_bench.fileio import check_writable, locked
-    from vita_bench.training.distributed import check_batch_size
+    from vita_bench.training.distributed import check_batch_size, check_full_batches
 
     check_batch_size(run.spec.batch_size, nproc)
     directory = Path(directory) if directory is not None else run_dir(run.spec, runs_root)
     complete_checkpoint(run, directory)  # another run's last.pt there is refused
     with locked(check_writable(directory / "last.pt"), blocking=False):  # in use by another process: refused
         pass
-    ensure_demos(run, data_root, execution, say)
+    store = ensure_demos(run, data_root, execution, say)
+    policy_class = load_policy_class(run.spec.policy)
+    windows = len(WindowSampler(store, run.spec.obs_mode, policy_class.horizon, policy_class.n_action_steps))
+    check_full_batches(windows, run.spec.batch_size, nproc)
 
 
 def ensure_checkpoint(run: PlannedRun, data_root: str | Path, runs_root: str | Path, options: TrainOptions,

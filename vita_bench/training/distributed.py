@@ -97,6 +97,14 @@ def check_batch_size(batch_size: int, world: int) -> None:
                          f"give a multiple of {world} or a process count in {', '.join(map(str, valid))}")
 
 
+def check_full_batches(windows: int, batch_size: int, world: int) -> None:
+    """A store with fewer training windows than the global batch gives every step the whole store,
+    which the ranks could not split evenly: refused in one line for ``world`` > 1."""
+    if world > 1 and windows < batch_size:
+        raise UsageError(f"the demo store has {windows} training windows, fewer than the global batch "
+                         f"{batch_size}: {world} processes need full batches; lower --batch-size")
+
+
 def join(world: World, device: torch.device) -> torch.device:
     """Join the process group of ``world`` (NCCL on CUDA, gloo otherwise) unless this process is in
     one already; returns this rank's device (``cuda:LOCAL_RANK`` on CUDA). The group lasts as long

@@ -35,7 +35,8 @@ from vita_bench.progress import progress_bar
 from vita_bench.runspec import RunSpec
 from vita_bench.threads import compute_threads
 from vita_bench.training.checkpoint import Checkpoint
-from vita_bench.training.distributed import World, check_batch_size, data_parallel, join, seed_rank
+from vita_bench.training.distributed import (World, check_batch_size, check_full_batches, data_parallel, join,
+                                            seed_rank)
 from vita_bench.training.ema import EMA
 from vita_bench.training.log import TrainLog, write_config
 from vita_bench.training.schedule import make_optimizer, warmup_cosine
@@ -173,9 +174,7 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
     seed_rank(spec.seed, world.rank)  # after the weights: the ranks build the same model, then draw their own noise
     policy = runner.policy
     sampler = WindowSampler(store, spec.obs_mode, policy.spec.horizon, policy.spec.n_action_steps)
-    if world.distributed and len(sampler) < spec.batch_size:
-        raise UsageError(f"the demo store has {len(sampler)} training windows, fewer than the global batch "
-                         f"{spec.batch_size}: {world.size} processes need full batches; lower --batch-size")
+    check_full_batches(len(sampler), spec.batch_size, world.size)
     config_dict = dataclasses.asdict(config)
     optimizer = make_optimizer(policy)
     scheduler = warmup_cosine(optimizer, config.warmup_steps, spec.steps)
