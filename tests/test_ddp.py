@@ -16,7 +16,6 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
-
 from cli_helpers import one_error_line, vita_state
 from ddp_worker import EXACT, POLICIES
 

@@ -48,7 +48,7 @@ class World:
     local_rank: int = 0
 
     @classmethod
-    def from_env(cls) -> "World":
+    def from_env(cls) -> World:
         """The ranks ``torchrun`` describes in ``RANK``, ``WORLD_SIZE`` and ``LOCAL_RANK`` (unset: one)."""
         try:
             size = int(os.environ.get("WORLD_SIZE", "1"))

@@ -35,8 +35,7 @@ from vita_bench.progress import progress_bar
 from vita_bench.runspec import RunSpec
 from vita_bench.threads import compute_threads
 from vita_bench.training.checkpoint import Checkpoint
-from vita_bench.training.distributed import (World, check_batch_size, check_full_batches, data_parallel, join,
-                                            seed_rank)
+from vita_bench.training.distributed import World, check_batch_size, check_full_batches, data_parallel, join, seed_rank
 from vita_bench.training.ema import EMA
 from vita_bench.training.log import TrainLog, write_config
 from vita_bench.training.schedule import make_optimizer, warmup_cosine
