@@ -100,3 +100,11 @@ def test_a_store_smaller_than_the_global_batch_is_one_line(workdir, pusht_store_
     args = ["train", *vita_state(pusht_store_path, 2, *NO_EVAL), "--batch-size", "128", "--nproc", "2"]
     assert main(args) == 2
     assert "fewer than the global batch 128" in one_error_line(capsys)
+
+
+def test_only_train_runs_under_torchrun(monkeypatch, capsys):
+    monkeypatch.setenv("WORLD_SIZE", "2")
+    monkeypatch.setenv("RANK", "1")
+    assert main(["eval", "--checkpoint", "x.pt"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("vita-bench (rank 1): error: `vita-bench eval` runs in one process")

@@ -739,11 +739,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _speaker() -> str:
-    """Who prints an error line: ``vita-bench``, or ``vita-bench (rank R)`` in a multi-process run."""
+def _rank() -> str | None:
+    """This process's rank when torchrun started it as one of several, else ``None``."""
     if os.environ.get("WORLD_SIZE", "1") not in ("", "1") and "RANK" in os.environ:
-        return f"vita-bench (rank {os.environ['RANK']})"
-    return "vita-bench"
+        return os.environ["RANK"]
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -751,8 +751,12 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)
-    who = _speaker()
+    rank = _rank()
+    who = "vita-bench" if rank is None else f"vita-bench (rank {rank})"  # who prints an error line
     try:
+        if rank is not None and args.command != "train":  # N ranks would each evaluate and append a row
+            raise UsageError(f"`vita-bench {args.command}` runs in one process; only `train` runs in several "
+                             "under torchrun")
         return args.func(args)
     except PluginError as exc:
         print(f"{who}: plugin error: {exc}", file=sys.stderr)
