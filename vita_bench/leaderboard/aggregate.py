@@ -68,7 +68,7 @@ COMPACT = {
     "preset": "preset",
     "overrides": "overrides", "steps": "steps", "seeds": "seeds", "episodes_per_seed": "episodes",
     "success_rate_mean": "success", "success_rate_std": "std", "success_ci_low": "ci low",
-    "success_ci_high": "ci high", "latency_ms_median_mean": "latency ms", "device": "device",
+    "success_ci_high": "ci high", "latency_ms_median_mean": "latency ms", "device": "device", "precision": "precision",
 }
 
 
