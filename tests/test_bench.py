@@ -45,6 +45,7 @@ def test_bench_runs_every_variant_on_tiny_sizes(tmp_path, monkeypatch, capsys):
     assert (table[table.policy != "vita"].cond_params_m > 0).all()
     assert table.loc[table.variant == "VITA MLP", "head_latency_x_vita"].iloc[0] == 1.0
     assert (table.latency_threads == 1).all() and (table.precision == "fp32").all()
+    assert (table.task == "image 64x64, action 3, state 4").all()  # what the sizes came from
     assert (table.roofline_ms > 0).all() and (table.roofline_x > 0).all() and (table.head_mib_read > 0).all()
     # VITA's flow net is read once per Euler step: more bytes read per chunk than its head holds.
     vita = table[table.variant == "VITA MLP"].iloc[0]

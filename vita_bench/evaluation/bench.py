@@ -267,6 +267,9 @@ def run_bench(args) -> pd.DataFrame:
             bar.update()
     table = add_ratios(pd.DataFrame(rows))
     table.insert(0, "device", device_name(device))
+    # what the sizes came from: a task, or the --image-size/--action-dim/--state-dim given
+    table.insert(0, "task", spec.task if spec.task != "bench" else
+                 f"image {spec.image_shape[1]}x{spec.image_shape[2]}, action {spec.action_dim}, state {spec.state_dim}")
     return table
 
 
@@ -283,7 +286,7 @@ def plot(table: pd.DataFrame, path: str) -> None:
         ax.barh(labels, table[col], color=["tab:green" if p == "vita" else "tab:gray" for p in table.policy])
         ax.set_xlabel(label)
         ax.invert_yaxis()
-    fig.suptitle(f"vita-bench bench on {table.device.iloc[0]}")
+    fig.suptitle(f"vita-bench bench: {table.task.iloc[0]} on {table.device.iloc[0]} (batch 1)")
     fig.tight_layout()
     try:
         atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
