@@ -52,9 +52,9 @@ def make_expert(name: str, env: gym.Env, seed: int | None = None) -> Expert:
 
 
 # Task families register themselves on import.
-from vita_bench.envs import (  # noqa: E402,F401
-    av_aloha,  # noqa: E402,F401
-    closebox,
-    pusht,  # noqa: E402,F401
-    robomimic,
-)
+# The order of these imports is the order of the task table (`vita-bench tasks`, README): kept by hand.
+# isort: off
+from vita_bench.envs import pusht  # noqa: E402,F401
+from vita_bench.envs import robomimic, closebox  # noqa: E402,F401
+from vita_bench.envs import av_aloha  # noqa: E402,F401
+# isort: on
