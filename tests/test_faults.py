@@ -127,7 +127,8 @@ def test_a_run_being_trained_elsewhere_is_refused(workdir, pusht_store_path, cap
 
 
 # 3 -------------------------------------------------------------------------------------------
-def test_unwritable_results_are_refused_before_any_work(workdir, pusht_store_path, capsys, monkeypatch):
+def results_dir_read_only(monkeypatch) -> None:
+    """Temporary files (every atomic write's first step) cannot be made in a directory named results."""
     import tempfile
 
     real = tempfile.mkstemp
@@ -138,23 +139,18 @@ def test_unwritable_results_are_refused_before_any_work(workdir, pusht_store_pat
         return real(*args, dir=dir, **kwargs)
 
     monkeypatch.setattr("vita_bench.fileio.tempfile.mkstemp", read_only)
+
+
+def test_unwritable_results_are_refused_before_any_work(workdir, pusht_store_path, capsys, monkeypatch):
+    results_dir_read_only(monkeypatch)
     assert main(["eval", *vita_state(pusht_store_path, 4), *QUICK_EVAL]) == 2
     assert "results is not writable" in one_error_line(capsys)
     assert not (workdir / "runs").exists()  # nothing was trained
 
 
 def test_a_read_only_results_store_can_still_be_read(workdir, pusht_store_path, monkeypatch):
-    import tempfile
-
     assert main(["eval", *vita_state(pusht_store_path, 4), *QUICK_EVAL]) == 0
-    real = tempfile.mkstemp
-
-    def read_only(*args, dir=None, **kwargs):
-        if dir is not None and Path(dir).name == "results":
-            raise PermissionError(errno.EACCES, "Permission denied", str(dir))
-        return real(*args, dir=dir, **kwargs)
-
-    monkeypatch.setattr("vita_bench.fileio.tempfile.mkstemp", read_only)
+    results_dir_read_only(monkeypatch)
     assert main(["leaderboard", "--out", str(workdir / "board.csv")]) == 0
 
 

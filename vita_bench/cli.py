@@ -545,18 +545,23 @@ def _add_run_args(p, required: bool = True) -> None:
     p.add_argument("--run-dir", default=None, help="run directory (default: RUNS/TASK/<run name and id>)")
 
 
-def _add_execution_args(p) -> None:
-    """How the work runs: never part of an identity."""
-    p.add_argument("--device", default="auto", help="auto (CUDA, then MPS, then the CPU), cpu, cuda or mps")
-    p.add_argument("--demo-workers", type=positive_int, default=DEFAULT_DEMO_WORKERS,
-                   help="processes that generate missing demos (default here: %(default)s, the CPUs, at most 8)")
-    p.add_argument("--eval-episodes", type=positive_int, default=50, help="episodes per periodic evaluation")
+def _add_rollout_args(p) -> None:
+    """How evaluation episodes are seeded and run (eval, train's periodic evaluation, rl)."""
     p.add_argument("--eval-seed", type=seed_int, default=100_000,
                    help="seed of evaluation episode 0; episode k runs seed + k")
     p.add_argument("--envs", type=positive_int, default=DEFAULT_ENVS,
                    help="parallel evaluation environments (default here: %(default)s, the CPUs, at most 25)")
     p.add_argument("--vectorization", choices=["async", "sync"], default="async",
                    help="worker processes (async) or one process (sync)")
+
+
+def _add_execution_args(p) -> None:
+    """How the work runs: never part of an identity."""
+    p.add_argument("--device", default="auto", help="auto (CUDA, then MPS, then the CPU), cpu, cuda or mps")
+    p.add_argument("--demo-workers", type=positive_int, default=DEFAULT_DEMO_WORKERS,
+                   help="processes that generate missing demos (default here: %(default)s, the CPUs, at most 8)")
+    p.add_argument("--eval-episodes", type=positive_int, default=50, help="episodes per periodic evaluation")
+    _add_rollout_args(p)
     p.add_argument("--batch-inference", action="store_true",
                    help="batch the episodes that need a chunk at the same step (faster on a GPU; results then "
                         "depend on --envs in the last bits)")
@@ -657,12 +662,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--run-dir", default=None, help="run directory (default RUNS/TASK/<run name and id>)")
     p.add_argument("--device", default="cpu", help="cpu (default; SB3's MLP agents are fastest there), cuda or auto")
     p.add_argument("--episodes", type=positive_int, default=50, help="evaluation episodes after training (default 50)")
-    p.add_argument("--eval-seed", type=seed_int, default=100_000,
-                   help="seed of evaluation episode 0; episode k runs seed + k (default 100000)")
-    p.add_argument("--envs", type=positive_int, default=DEFAULT_ENVS,
-                   help=f"parallel evaluation environments (default {DEFAULT_ENVS})")
-    p.add_argument("--vectorization", choices=["async", "sync"], default="async",
-                   help="evaluation in worker processes (async, default) or one process (sync)")
+    _add_rollout_args(p)
     p.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default {DEFAULT_RESULTS})")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.set_defaults(func=cmd_rl)
