@@ -36,6 +36,11 @@ TINY = {
 }
 """Overrides (on the ``cpu`` preset) that make each built-in policy tiny; a plugin runs with its
 ``cpu`` preset (or its defaults) as it is."""
+PAPER_VISION = {"vision_backbone": "resnet18", "vision_pool": "avg", "crop_offsets": "batch", "image_size": "native"}
+"""The paper's image path (the ``cpu`` preset's image half is the CPU recipe's conv trunk): the
+references were made with it, so they also pin the ResNet-18 observer."""
+for _overrides in TINY.values():
+    _overrides.update(PAPER_VISION)
 
 
 def _stats() -> dict:

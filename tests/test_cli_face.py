@@ -57,7 +57,7 @@ def test_help_lists_valid_tasks_policies_presets_and_variants():
 
 @pytest.mark.parametrize("args, valid", [
     (["--policy", "nope", "--task", "PushT"], VALID_POLICIES),
-    (["--policy", "vita", "--task", "PushT", "--preset", "fast"], "valid presets: cpu"),
+    (["--policy", "vita", "--task", "PushT", "--preset", "fast"], "valid presets: paper, cpu"),
     (["--policy", "vita", "--task", "PushT", "--set", "variant=big"], "valid values: mlp, grid"),
 ])
 def test_unknown_names_are_refused_in_one_line_naming_the_valid_ones(args, valid, workdir, capsys):
@@ -83,7 +83,7 @@ def test_policies_show_lists_variants_presets_and_documented_fields(capsys):
     out = capsys.readouterr().out
     assert "chunks: 16 actions predicted, 8 executed" in out
     assert "variants (--set variant=NAME): mlp (default), grid" in out
-    assert "cpu: latent_dim=128, flow_layers=2" in out
+    assert "cpu: vision_backbone=conv" in out and "latent_dim=128, flow_layers=2" in out
     assert "    lr: float = 0.0001\n        Peak learning rate" in out
     assert "ot_pairing: bool = True\n        Exact minibatch OT re-pairing (OT-CFM)" in out
     assert "presets (--preset NAME):\n    cpu:" in "\n".join(show_policy("dp"))

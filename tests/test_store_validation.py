@@ -200,7 +200,7 @@ def test_check_fits_refuses_another_task_name_with_the_same_dimensions(pusht_sto
 def test_check_fits_with_images(pusht_store_path):
     store = EpisodeStore.load(pusht_store_path)
     small = dataclasses.replace(get_task("PushT"), image_size=(84, 84))
-    with pytest.raises(UsageError, match="holds 96x96 images; task PushT needs 84x84"):
+    with pytest.raises(UsageError, match="holds 96x96 images; this run of task PushT needs 84x84"):
         store.check_fits(small, with_images=True)
     store.check_fits(small, with_images=False)
     del store.data["img"]

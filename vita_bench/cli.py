@@ -121,12 +121,27 @@ def _execution(args):
                      device=resolve_device(args.device), demo_workers=args.demo_workers, progress=not args.quiet)
 
 
-def _plan(args):
-    from vita_bench.pipeline import plan_run
+def _plan(args, device):
+    """The run the flags name; image training without a preset on a CPU-only ``device`` takes the
+    CPU image recipe and says so (:func:`vita_bench.recipes.plan_for_device`)."""
+    from vita_bench import pipeline
     from vita_bench.policies.config import parse_overrides
+    from vita_bench.recipes import plan_for_device
 
-    return plan_run(args.task, args.policy, args.obs or "image", args.preset, parse_overrides(args.set), args.seed,
-                    args.steps, args.batch_size, args.demo_episodes, args.demo_seed, args.demos_path)
+    overrides = parse_overrides(args.set)
+
+    def plan(preset):
+        return pipeline.plan_run(args.task, args.policy, args.obs or "image", preset, overrides, args.seed,
+                                 args.steps, args.batch_size, args.demo_episodes, args.demo_seed, args.demos_path)
+
+    def trained(run) -> bool:
+        directory = Path(args.run_dir) if args.run_dir else pipeline.run_dir(run.spec, args.runs)
+        try:
+            return pipeline.complete_checkpoint(run, directory) is not None
+        except UsageError:  # --run-dir holds another run: this one is not trained there
+            return False
+
+    return plan_for_device(plan, args.preset, args.obs or "image", device, trained)
 
 
 def _train_options(args):
@@ -137,7 +152,7 @@ def _train_options(args):
 
 
 TASK_COLUMNS = ["task", "family", "id", "action", "state", "env state", "fps", "steps", "camera", "image",
-                "paper demos", "default budget"]
+                "paper demos", "default budget", "CPU image recipe"]
 
 
 def task_table() -> list[str]:
@@ -149,7 +164,8 @@ def task_table() -> list[str]:
         h, w = spec.image_size
         cells = [spec.name, spec.family, f"`{spec.gym_id}`", spec.action_dim, spec.state_dim, spec.env_state_dim,
                  f"{round(spec.fps, 2):g}", spec.max_episode_steps, spec.camera, f"{h}x{w}", spec.paper_demos,
-                 spec.default_train_steps]
+                 spec.default_train_steps, "{}x{}, {} steps".format(*spec.camera_size("cpu"),
+                                                                    spec.cpu_image_steps or spec.default_train_steps)]
         lines.append("| " + " | ".join(map(str, cells)) + " |")
     return lines
 
@@ -280,8 +296,8 @@ def cmd_train(args) -> int:
     from vita_bench.pipeline import prepare_ranks, train_run
     from vita_bench.training.distributed import World, relaunch
 
-    run = _plan(args)
     world = World.from_env()
+    run = _plan(args, _execution(args).device)
     if args.nproc > 1:
         if world.distributed:
             raise UsageError("--nproc starts its own processes; under torchrun leave it out (torchrun's "
@@ -335,7 +351,7 @@ def _checkpoint_to_evaluate(args, protocol, execution):
         return path, run
     if args.policy is None or args.task is None:
         raise UsageError("eval needs --policy and --task, or --checkpoint FILE")
-    run = _plan(args)
+    run = _plan(args, execution.device)
     directory = Path(args.run_dir) if args.run_dir else pipeline.run_dir(run.spec, args.runs)
     pipeline.ensure_checkpoint(run, args.data, args.runs, _train_options(args), execution, directory)
     path = pipeline.checkpoint_of(directory, protocol)
@@ -527,14 +543,17 @@ def _add_run_args(p, required: bool = True) -> None:
                         "(proprio + environment state)")
     p.add_argument("--seed", type=seed_int, default=42, help="training seed")
     p.add_argument("--preset", default=None,
-                   help="named config preset of the policy, e.g. cpu (default: none, the paper's config)")
+                   help="named config preset of the policy: paper (the config's defaults) or e.g. cpu (the CPU "
+                        "recipe; with images, the task family's CPU image recipe). Default: paper, except "
+                        "that image training on a machine without CUDA picks cpu and says why")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a field of the policy's config, repeatable, e.g. variant=grid "
                         "(default: none; fields: `vita-bench policies --show POLICY`)")
     p.add_argument("--steps", type=positive_int, default=None,
                    help="total training budget in steps, part of the run's identity (default: the task's, "
-                        "see `vita-bench tasks`)")
-    p.add_argument("--batch-size", type=positive_int, default=128, help="training batch size")
+                        "see `vita-bench tasks`; the CPU image recipe has its own)")
+    p.add_argument("--batch-size", type=positive_int, default=None,
+                   help="training batch size (default: 128; 64 under the CPU image recipe)")
     p.add_argument("--demo-episodes", type=positive_int, default=None,
                    help="scripted demos the run trains on (default: the paper's count)")
     p.add_argument("--demo-seed", type=seed_int, default=0, help="seed of the first demo attempt")

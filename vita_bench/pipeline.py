@@ -29,13 +29,16 @@ from vita_bench.errors import UsageError
 from vita_bench.evaluation.evaluate import EvalResult, evaluate_checkpoint
 from vita_bench.evaluation.rollout import run_episodes
 from vita_bench.leaderboard.results import append_result, check_store
-from vita_bench.policies.config import build_config, canonical_overrides
+from vita_bench.policies.config import build_config, canonical_overrides, canonical_preset
 from vita_bench.policies.registry import load_policy_class
+from vita_bench.policies.runner import camera_size
 from vita_bench.runspec import DemoSpec, EvalProtocol, RunSpec
 from vita_bench.training.checkpoint import Checkpoint
 from vita_bench.training.trainer import TrainOptions, TrainResult, train
 
 Say = Callable[[str], None]
+CPU_IMAGE_BATCH_SIZE = 64
+"""Batch of the CPU image recipe (``--preset cpu`` with images) when none is given."""
 
 
 @dataclass
@@ -69,12 +72,16 @@ def plan_run(
     overrides: dict[str, str] | None = None,
     seed: int = 42,
     steps: int | None = None,
-    batch_size: int = 128,
+    batch_size: int | None = None,
     demo_episodes: int | None = None,
     demo_seed: int = 0,
     demos_path: str | Path | None = None,
 ) -> PlannedRun:
-    """Validate every part of a run (task, policy, config values, demo set) and name it."""
+    """Validate every part of a run (task, policy, config values, demo set) and name it.
+
+    Without ``steps`` and ``batch_size``: the task's default budget and batch 128, or under the CPU
+    image recipe (``preset="cpu"`` with images) the family's ``cpu_image_steps`` and batch
+    :data:`CPU_IMAGE_BATCH_SIZE`."""
     task_spec = get_task(task)
     check_obs_mode(obs_mode)
     policy_class = load_policy_class(policy)
@@ -83,28 +90,37 @@ def plan_run(
                          f"`vita-bench eval --policy {policy} --checkpoint FILE --task TASK`"
                          + (" or train one with `vita-bench rl`" if policy == "sb3" else ""))
     config_class = policy_class.config_class
+    preset = canonical_preset(preset)
     config = build_config(config_class, preset, overrides)
     images = obs_mode == "image"
+    size = camera_size(task_spec.name, config) if images else None
+    size = size if size != task_spec.image_size else None  # the task's own size keeps older run ids
     store = None
     if demos_path is not None:
         store = EpisodeStore.load(demos_path, extra_cameras=False)
-        store.check_fits(task_spec, images)
+        store.check_fits(task_spec, images, image_size=size)
         demos = DemoSpec(episodes=store.n_episodes, seed=int(store.attrs.get("seed", 0)), images=images,
-                         store=store.fingerprint())
+                         store=store.fingerprint(), image_size=size)
     else:
-        demos = DemoSpec(episodes=demo_episodes or task_spec.paper_demos, seed=demo_seed, images=images)
+        demos = DemoSpec(episodes=demo_episodes or task_spec.paper_demos, seed=demo_seed, images=images,
+                         image_size=size)
+    cpu_images = images and preset == "cpu"
+    default_steps = (task_spec.cpu_image_steps if cpu_images else None) or task_spec.default_train_steps
     spec = RunSpec(
         task=task_spec.name, policy=policy, variant=str(getattr(config, "variant", "default")), obs_mode=obs_mode,
         preset=preset, overrides=canonical_overrides(config_class, preset, config), seed=seed,
-        steps=steps or task_spec.default_train_steps, batch_size=batch_size, demos=demos,
+        steps=steps or default_steps, batch_size=batch_size or (CPU_IMAGE_BATCH_SIZE if cpu_images else 128),
+        demos=demos,
     )
     return PlannedRun(spec, config, store)
 
 
 # -- demos -------------------------------------------------------------------------------------
 def demo_store_path(data_root: str | Path, task: str, demos: DemoSpec) -> Path:
-    """Stores are named by what they hold: ``data/<task>/demos-<n>ep-seed<s>[-state].zarr``."""
-    return Path(data_root) / task / f"demos-{demos.episodes}ep-seed{demos.seed}{'' if demos.images else '-state'}.zarr"
+    """Stores are named by what they hold: ``data/<task>/demos-<n>ep-seed<s>[-<h>x<w>|-state].zarr``
+    (a size only when not the task's camera size)."""
+    kind = ("-{}x{}".format(*demos.image_size) if demos.image_size else "") if demos.images else "-state"
+    return Path(data_root) / task / f"demos-{demos.episodes}ep-seed{demos.seed}{kind}.zarr"
 
 
 def make_demos(task: str, demos: DemoSpec, data_root: str | Path, execution: Execution, say: Say,
@@ -120,7 +136,8 @@ def make_demos(task: str, demos: DemoSpec, data_root: str | Path, execution: Exe
     check_cameras(task, cameras, demos.images)  # a bad name fails before anything is written
     path = check_writable(path or demo_store_path(data_root, task, demos))
     store, report = generate_demos(task, demos.episodes, seed=demos.seed, with_images=demos.images,
-                                   progress=execution.progress, workers=execution.demo_workers, cameras=cameras)
+                                   progress=execution.progress, workers=execution.demo_workers, cameras=cameras,
+                                   image_size=demos.image_size)
     say(report.summary())
     return store.save(path)
 
@@ -153,7 +170,8 @@ def ensure_demos(run: PlannedRun, data_root: str | Path, execution: Execution, s
     if run.store is not None:
         return run.store
     spec, task_spec = run.spec, get_task(run.spec.task)
-    with_images = dataclasses.replace(spec.demos, images=True)
+    # any image store holds a state run's demos; the task's camera size is the one looked for
+    with_images = spec.demos if spec.demos.images else dataclasses.replace(spec.demos, images=True)
     candidates = [demo_store_path(data_root, spec.task, with_images)]
     if not spec.demos.images:
         candidates.append(demo_store_path(data_root, spec.task, spec.demos))
@@ -165,7 +183,7 @@ def ensure_demos(run: PlannedRun, data_root: str | Path, execution: Execution, s
         for path in candidates:
             if path.exists():
                 store = EpisodeStore.load(path, extra_cameras=False)
-                store.check_fits(task_spec, spec.demos.images)
+                store.check_fits(task_spec, spec.demos.images, image_size=spec.demos.image_size)
                 return store
         say(f"no demonstrations at {candidates[-1]}: generating {spec.demos.episodes} scripted {spec.task} episodes "
             f"(seeds from {spec.demos.seed}{', with images' if spec.demos.images else ', state only'})")
@@ -184,7 +202,8 @@ def periodic_evaluator(spec: RunSpec, options: TrainOptions, execution: Executio
         runner.eval()  # without EMA this is the training model itself (the trainer sets train() again)
         result = run_episodes(runner.predict_actions, spec.task, spec.obs_mode, options.eval_episodes,
                               options.eval_seed, num_envs=execution.envs, vectorization=execution.vectorization,
-                              progress=False, batch_inference=execution.batch_inference)
+                              progress=False, batch_inference=execution.batch_inference,
+                              image_size=runner.camera_size)
         return result.success_rate, result.n
 
     return evaluate_runner

@@ -46,8 +46,12 @@ class DemoSpec:
     store: str | None = None
     """Content fingerprint of a store given by path (``--demos-path``); ``None`` for scripted demos
     that vita-bench generates from ``episodes`` and ``seed``."""
+    image_size: tuple[int, int] | None = None
+    """(h, w) of the images when not the task's camera size (a CPU image recipe's); ``None``: the task's."""
 
     def __post_init__(self) -> None:
+        if self.image_size is not None:
+            object.__setattr__(self, "image_size", tuple(int(v) for v in self.image_size))
         if self.episodes < 1:
             raise UsageError(f"a demo set needs at least 1 episode, got {self.episodes}")
         if not 0 <= self.seed < 2**32:
@@ -128,6 +132,11 @@ class RunSpec:
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
         out["overrides"] = [list(pair) for pair in self.overrides]
+        if self.demos is not None:  # runs at the task's camera size keep the identity they had before sizes
+            if self.demos.image_size is None:
+                del out["demos"]["image_size"]
+            else:
+                out["demos"]["image_size"] = list(self.demos.image_size)
         if self.rl is None:  # imitation runs keep the identity (and run_id) they had before RL existed
             del out["rl"]
         else:
@@ -191,6 +200,8 @@ class RunSpec:
                  f"seed {self.seed}", f"{self.steps} steps of batch {self.batch_size}"]
         if self.demos:
             parts.append(f"{self.demos.episodes} demos")
+            if self.demos.image_size:
+                parts.append("images {}x{}".format(*self.demos.image_size))
         if self.overrides:
             parts.append(self.overrides_text)
         return ", ".join(parts) + f" [run {self.run_id}]"

@@ -117,12 +117,14 @@ def check_cameras(task: str, cameras: str | tuple[str, ...] | None, with_images:
 class _Recorder:
     """An environment and its expert that record episodes by seed."""
 
-    def __init__(self, task: str, with_images: bool, extra_cameras: tuple[str, ...] = ()):
+    def __init__(self, task: str, with_images: bool, extra_cameras: tuple[str, ...] = (),
+                 image_size: tuple[int, int] | None = None):
         spec = get_task(task)
         self.camera = spec.camera if with_images else None
         self.info_keys = spec.store_info_keys
         self.extra_cameras = extra_cameras
-        self.env = make_env(task, render_pixels=with_images)
+        sized = {"image_size": tuple(image_size)} if image_size is not None and with_images else {}
+        self.env = make_env(task, render_pixels=with_images, **sized)
         self.expert = make_expert(task, self.env)
 
     def __call__(self, seed: int) -> tuple[dict, bool]:
@@ -133,9 +135,10 @@ class _Recorder:
 _WORKER_RECORDER: _Recorder | None = None
 
 
-def _init_worker(task: str, with_images: bool, extra_cameras: tuple[str, ...]) -> None:
+def _init_worker(task: str, with_images: bool, extra_cameras: tuple[str, ...],
+                 image_size: tuple[int, int] | None) -> None:
     global _WORKER_RECORDER
-    _WORKER_RECORDER = _Recorder(task, with_images, extra_cameras)
+    _WORKER_RECORDER = _Recorder(task, with_images, extra_cameras, image_size)
 
 
 def _record_in_worker(seed: int) -> tuple[dict, bool]:
@@ -144,14 +147,16 @@ def _record_in_worker(seed: int) -> tuple[dict, bool]:
 
 @contextlib.contextmanager
 def recorded_episodes(
-    task: str, seeds: Iterable[int], with_images: bool = True, workers: int = 1, extra_cameras: tuple[str, ...] = ()
+    task: str, seeds: Iterable[int], with_images: bool = True, workers: int = 1, extra_cameras: tuple[str, ...] = (),
+    image_size: tuple[int, int] | None = None,
 ) -> Iterator[Iterator[tuple[dict, bool]]]:
-    """``(episode, success)`` for each seed, in seed order, from ``workers`` processes.
+    """``(episode, success)`` for each seed, in seed order, from ``workers`` processes (cameras
+    rendered at ``image_size``, by default the task's).
 
     Leaving the context stops the workers, so a consumer may stop early.
     """
     if workers <= 1:
-        recorder = _Recorder(task, with_images, extra_cameras)
+        recorder = _Recorder(task, with_images, extra_cameras, image_size)
         try:
             yield map(recorder, seeds)
         finally:
@@ -160,7 +165,7 @@ def recorded_episodes(
         # a worker that dies raises BrokenProcessPool here instead of hanging the run
         context = multiprocessing.get_context(worker_start_method())
         with ProcessPoolExecutor(workers, context, initializer=_init_worker,
-                                 initargs=(task, with_images, extra_cameras)) as pool:
+                                 initargs=(task, with_images, extra_cameras, image_size)) as pool:
             try:
                 yield pool.map(_record_in_worker, seeds)
             finally:
@@ -176,12 +181,14 @@ def generate_demos(
     progress: bool = True,
     workers: int = 1,
     cameras: str | tuple[str, ...] | None = None,
+    image_size: tuple[int, int] | None = None,
 ) -> tuple[EpisodeStore, DemoReport]:
     """Run the expert on seeds ``seed, seed+1, ...`` until ``n_episodes`` succeed.
 
     Gives up after ``max_attempts`` (default 2 * n_episodes + 10) episodes. ``workers`` > 1
     records in that many processes; the store is the same as with one. ``cameras`` (``"all"`` or
-    names, see :func:`check_cameras`) adds ``img_<camera>`` arrays beside ``img``.
+    names, see :func:`check_cameras`) adds ``img_<camera>`` arrays beside ``img``; every camera
+    renders at ``image_size`` (default: the task's).
     """
     spec = get_task(task)
     extra_cameras = check_cameras(task, cameras, with_images)
@@ -190,7 +197,7 @@ def generate_demos(
     bar = progress_bar(total=n_episodes, desc=f"demos {task}", unit="ep", disable=not progress)
     seeds = range(seed, seed + max_attempts)
     try:
-        with recorded_episodes(task, seeds, with_images, workers, extra_cameras) as results:
+        with recorded_episodes(task, seeds, with_images, workers, extra_cameras, image_size) as results:
             for episode, success in results:
                 attempts += 1
                 if success:

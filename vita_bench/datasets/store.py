@@ -128,11 +128,13 @@ class EpisodeStore:
             attrs["stats"] = compute_stats(data, LOWDIM_KEYS)
         return cls(data=data, episode_ends=ends, attrs=attrs, path=path)
 
-    def check_fits(self, task_spec: TaskSpec, with_images: bool, path: str | Path | None = None) -> None:
+    def check_fits(self, task_spec: TaskSpec, with_images: bool, path: str | Path | None = None,
+                   image_size: tuple[int, int] | None = None) -> None:
         """Raise :class:`UsageError` unless these demonstrations can train a policy for ``task_spec``.
 
         They must be of that task (when the store says which), have its action, state and
-        environment-state widths, and, ``with_images``, hold ``img`` at the task's image size.
+        environment-state widths, and, ``with_images``, hold ``img`` at ``image_size`` (default: the
+        task's).
         """
         where = f"episode store {path or self.path or '(in memory)'}"
         task = task_spec.name
@@ -157,10 +159,10 @@ class EpisodeStore:
                 raise UsageError(f"{where} has no images (data/img); image training on task {task} needs demos "
                                  "made without --no-images")
             h, w = self.data["img"].shape[1:3]
-            th, tw = task_spec.image_size
+            th, tw = image_size or task_spec.image_size
             if (h, w) != (th, tw):
-                raise UsageError(f"{where} holds {h}x{w} images; task {task} needs {th}x{tw} "
-                                 f"(camera {task_spec.camera!r})")
+                raise UsageError(f"{where} holds {h}x{w} images; this run of task {task} needs {th}x{tw} "
+                                 f"(camera {task_spec.camera!r}; a policy's camera size is its image_size field)")
 
     def extra_cameras(self) -> list[str]:
         """The cameras held besides the policy's ``img`` (``data/img_<camera>``), in key order."""

@@ -38,6 +38,10 @@ class TaskSpec:
     """Training budget used when ``vita-bench eval`` has to train a checkpoint itself."""
     crop_shape: tuple[int, int] | None = None
     """Random-crop size for image policies; default 87.5% of each side (PushT: 96 -> 84)."""
+    cpu_image_size: tuple[int, int] | None = None
+    """Camera size of the family's CPU image recipe (``--preset cpu``); ``None``: ``image_size``."""
+    cpu_image_steps: int | None = None
+    """Training budget of the CPU image recipe when none is given; ``None``: ``default_train_steps``."""
     extra_metrics: tuple[str, ...] = ()
     """Per-step ``info`` keys whose episode maximum the evaluator reports (e.g. ``coverage``)."""
     store_info_keys: tuple[str, ...] = ()
@@ -54,6 +58,21 @@ class TaskSpec:
     @property
     def policy_crop_shape(self) -> tuple[int, int]:
         return self.crop_shape or (round(0.875 * self.image_size[0]), round(0.875 * self.image_size[1]))
+
+    def camera_size(self, setting: tuple[int, int] | str | None = None) -> tuple[int, int]:
+        """The rendered size for a config's ``image_size``: ``native``/``None``, ``cpu`` or (h, w)."""
+        if setting is None or setting == "native":
+            return self.image_size
+        if setting == "cpu":
+            return self.cpu_image_size or self.image_size
+        return (int(setting[0]), int(setting[1]))
+
+    def crop_for(self, size: tuple[int, int]) -> tuple[int, int]:
+        """The policy's crop at camera size ``size``: the native crop's share of each side."""
+        if tuple(size) == self.image_size:
+            return self.policy_crop_shape
+        (ch, cw), (h, w) = self.policy_crop_shape, self.image_size
+        return (round(size[0] * ch / h), round(size[1] * cw / w))
 
     @property
     def gym_id(self) -> str:

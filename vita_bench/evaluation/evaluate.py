@@ -94,7 +94,7 @@ def evaluate_checkpoint(
     with compute_threads(device):
         result = run_episodes(runner.predict_actions, run.task, run.obs_mode, protocol.episodes, protocol.eval_seed,
                               num_envs=num_envs, vectorization=vectorization, progress=progress,
-                              batch_inference=batch_inference, recorder=recorder)
+                              batch_inference=batch_inference, recorder=recorder, image_size=runner.camera_size)
     rollout_s = time.perf_counter() - t0
     eff = runner_efficiency(runner, calls=latency_calls or LATENCY_CALLS)
     successes = int(np.sum(result.successes))

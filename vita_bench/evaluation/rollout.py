@@ -55,8 +55,10 @@ def _index(obs, rows):
 
 
 def make_vector_env(task: str, num_envs: int, render_pixels: bool, vectorization: str,
-                    make=make_env) -> gym.vector.VectorEnv:
-    fns = [partial(make, task, render_pixels=render_pixels) for _ in range(num_envs)]
+                    make=make_env, image_size: tuple[int, int] | None = None) -> gym.vector.VectorEnv:
+    """``num_envs`` copies of the task; ``image_size`` renders the camera at that size (default: the task's)."""
+    kwargs = {"image_size": tuple(image_size)} if image_size is not None else {}
+    fns = [partial(make, task, render_pixels=render_pixels, **kwargs) for _ in range(num_envs)]
     if vectorization == "async" and num_envs > 1:
         return AsyncVectorEnv(fns, autoreset_mode=AutoresetMode.DISABLED, context=worker_start_method())
     if vectorization in ("sync", "async"):
@@ -75,8 +77,10 @@ def run_episodes(
     progress: bool = True,
     batch_inference: bool = False,
     recorder=None,
+    image_size: tuple[int, int] | None = None,
 ) -> RolloutResult:
-    """Roll out ``predict`` on seeded episodes.
+    """Roll out ``predict`` on seeded episodes (image mode: the camera rendered at ``image_size``,
+    by default the task's; a policy's is ``runner.camera_size``).
 
     ``predict(obs, generators)`` maps a policy observation batch and one noise generator per row
     to (B, n_steps, D) actions; it runs with the rows' episode memories active
@@ -90,7 +94,8 @@ def run_episodes(
     num_envs = max(1, min(num_envs, n_episodes))
     seeds = [seed + k for k in range(n_episodes)]
     envs = make_vector_env(task, num_envs, obs_mode == "image", vectorization,
-                           make=recorder.make_env if recorder is not None else make_env)
+                           make=recorder.make_env if recorder is not None else make_env,
+                           image_size=image_size if obs_mode == "image" else None)
     noop = np.asarray(np.clip(np.zeros(envs.single_action_space.shape), envs.single_action_space.low,
                               envs.single_action_space.high), dtype=envs.single_action_space.dtype)
     pending = deque(range(n_episodes))

@@ -111,9 +111,9 @@ class VideoFrames(gym.Wrapper):
         super().close()
 
 
-def make_video_env(task: str, render_pixels: bool) -> VideoFrames:
+def make_video_env(task: str, render_pixels: bool, **kwargs) -> VideoFrames:
     """``make_env`` with :class:`VideoFrames` outermost (``render_mode`` only feeds ``render()``)."""
-    return VideoFrames(make_env(task, render_pixels=render_pixels, render_mode="rgb_array"), view_of(task))
+    return VideoFrames(make_env(task, render_pixels=render_pixels, render_mode="rgb_array", **kwargs), view_of(task))
 
 
 @functools.cache

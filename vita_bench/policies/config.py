@@ -51,6 +51,20 @@ class PolicyConfig:
     """``"random"`` as the reference code does at evaluation, or ``"center"``."""
     state_hidden_dim: int = 512
     """Width of the state MLP encoder (state mode)."""
+    vision_backbone: str = "resnet18"
+    """Image trunk: ``"resnet18"`` (the paper's) or ``"conv"`` (a compact conv net, the CPU recipe's)."""
+    conv_channels: tuple[int, ...] = (32, 64, 128, 128)
+    """Channels of the ``conv`` trunk's 3x3 layers; the first three halve the image."""
+    vision_pool: str = "avg"
+    """Feature-map pooling: ``"avg"`` (global average, the paper's) or ``"spatial_softmax"`` (keypoints)."""
+    spatial_keypoints: int = 32
+    """Keypoints of ``vision_pool="spatial_softmax"``."""
+    crop_offsets: str = "batch"
+    """Training crop offsets: ``"batch"`` (one per batch, the reference code's) or ``"sample"`` (one per
+    sample, a random-shift augmentation)."""
+    image_size: str = "native"
+    """Camera size the env renders and the demos hold: ``"native"`` (the task's, see ``vita-bench
+    tasks``), ``"cpu"`` (the task family's CPU-recipe size) or ``HxW``; the crop keeps its share."""
 
     presets: ClassVar[dict[str, dict[str, Any]]] = {}
     """Named field overrides (``--preset NAME``); the ``cpu`` preset shrinks the networks."""
@@ -70,13 +84,47 @@ class PolicyConfig:
         if self.variants:
             check_choice(self, "variant", self.variants)
         check_choice(self, "eval_crop", ("random", "center"))
-        check_positive(self, "lr", "eps", "state_hidden_dim")
+        check_choice(self, "vision_backbone", BACKBONES)
+        check_choice(self, "vision_pool", POOLS)
+        check_choice(self, "crop_offsets", CROP_OFFSETS)
+        parse_image_size(self.image_size)
+        check_positive(self, "lr", "eps", "state_hidden_dim", "conv_channels", "spatial_keypoints")
+        if not self.conv_channels:
+            raise UsageError("conv_channels needs at least one layer, e.g. conv_channels=32,64,128,128")
         check_nonnegative(self, "backbone_lr_scale", "weight_decay", "warmup_steps", "grad_clip_norm")
         if not 0.0 <= self.ema_max_decay <= 1.0:
             raise UsageError(f"bad value {self.ema_max_decay!r} for ema_max_decay: expected a number in [0, 1]")
 
 
 OPTIMIZER_NAMES = ("adamw", "adam")
+CPU_IMAGE_RECIPE: dict[str, Any] = {
+    "vision_backbone": "conv",
+    "conv_channels": (16, 32, 64, 64),
+    "vision_pool": "spatial_softmax",
+    "crop_offsets": "sample",
+    "image_size": "cpu",
+}
+"""The image half of every built-in ``cpu`` preset (inert with state observations): the family's
+CPU camera size, a compact conv trunk with spatial-softmax keypoints and per-sample random shifts.
+A plugin's own ``cpu`` preset can include it the same way (``{**CPU_IMAGE_RECIPE, ...}``)."""
+BACKBONES = ("resnet18", "conv")
+POOLS = ("avg", "spatial_softmax")
+CROP_OFFSETS = ("batch", "sample")
+IMAGE_SIZE_WORDS = ("native", "cpu")
+
+
+def parse_image_size(value: str) -> tuple[int, int] | None:
+    """``"HxW"`` -> (H, W); ``native`` and ``cpu`` -> ``None`` (the task decides)."""
+    if value in IMAGE_SIZE_WORDS:
+        return None
+    try:
+        h, w = (int(v) for v in value.lower().split("x"))
+    except ValueError:
+        h = w = 0
+    if h < 16 or w < 16:
+        raise UsageError(f"bad value {value!r} for image_size; valid values: native, cpu or HxW "
+                         "(each side at least 16), e.g. 96x128")
+    return h, w
 
 
 def check_choice(config: Any, name: str, valid: tuple[str, ...]) -> None:
@@ -139,10 +187,11 @@ def _coerce(value: str, annotation: Any, key: str) -> Any:
 def build_config(config_class: type, preset: str | None = None, overrides: dict[str, str] | None = None):
     """A config from its defaults, then a named preset, then ``key=value`` string overrides."""
     values: dict[str, Any] = {}
+    preset = canonical_preset(preset)
     if preset:
         presets = getattr(config_class, "presets", {})
         if preset not in presets:
-            valid = ", ".join(sorted(presets)) or "none"
+            valid = ", ".join([PAPER_PRESET, *sorted(presets)])
             raise UsageError(f"unknown preset {preset!r} for {config_class.__name__}; valid presets: {valid}")
         values.update(presets[preset])
     fields = {f.name: f for f in dataclasses.fields(config_class)}
@@ -152,6 +201,15 @@ def build_config(config_class: type, preset: str | None = None, overrides: dict[
             raise UsageError(f"unknown config field {key!r}; valid fields: {', '.join(sorted(fields))}")
         values[key] = _coerce(raw, hints[key], key)
     return config_class(**values)
+
+
+PAPER_PRESET = "paper"
+"""Every policy's implicit preset: the config's defaults (a run's ``preset`` is then ``None``)."""
+
+
+def canonical_preset(preset: str | None) -> str | None:
+    """``None`` for the paper's config, however it was named (no preset, or ``paper``)."""
+    return None if preset in (None, "", PAPER_PRESET) else preset
 
 
 def canonical_overrides(config_class: type, preset: str | None, config) -> tuple[tuple[str, str], ...]:

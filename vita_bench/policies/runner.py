@@ -16,7 +16,7 @@ from vita_bench.envs import get_task
 from vita_bench.errors import PluginError, UsageError
 from vita_bench.policies import noise
 from vita_bench.policies.base import Policy, PolicySpec
-from vita_bench.policies.config import build_config
+from vita_bench.policies.config import build_config, parse_image_size
 from vita_bench.policies.registry import load_policy_class
 
 
@@ -37,19 +37,27 @@ def resolve_device(device: str) -> torch.device:
     return torch.device(device)
 
 
-def make_policy_spec(task: str, obs_mode: str, policy_class: type[Policy] = Policy) -> PolicySpec:
-    """The spec a policy of ``policy_class`` is built with for ``task`` (its chunking from the class)."""
+def camera_size(task: str, config=None) -> tuple[int, int]:
+    """The camera size a policy config trains and runs at on ``task`` (its ``image_size`` field)."""
+    setting = getattr(config, "image_size", "native")
+    return get_task(task).camera_size(parse_image_size(setting) or setting)
+
+
+def make_policy_spec(task: str, obs_mode: str, policy_class: type[Policy] = Policy, config=None) -> PolicySpec:
+    """The spec a policy of ``policy_class`` is built with for ``task`` (its chunking from the class,
+    its camera size from ``config``)."""
     t = get_task(task)
     check_obs_mode(obs_mode)
     state_dim = t.state_dim + (t.env_state_dim if obs_mode == "state" else 0)
-    image_shape = (3, *t.image_size) if obs_mode == "image" else None
+    size = camera_size(task, config)
+    image_shape = (3, *size) if obs_mode == "image" else None
     return PolicySpec(
         task=t.name,
         obs_mode=obs_mode,
         action_dim=t.action_dim,
         state_dim=state_dim,
         image_shape=image_shape,
-        crop_shape=t.policy_crop_shape if obs_mode == "image" else None,
+        crop_shape=t.crop_for(size) if obs_mode == "image" else None,
         horizon=policy_class.horizon,
         n_action_steps=policy_class.n_action_steps,
     )
@@ -68,6 +76,11 @@ class PolicyRunner(nn.Module):
         """Set by :func:`vita_bench.policies.precision.apply_precision`."""
         self.input_dtype = torch.float32
         """The dtype observations are cast to at the policy boundary (bf16 under that precision)."""
+
+    @property
+    def camera_size(self) -> tuple[int, int] | None:
+        """(h, w) the policy's camera renders at (image mode), ``None`` in state mode."""
+        return tuple(self.spec.image_shape[1:]) if self.spec.image_shape is not None else None
 
     @property
     def device(self) -> torch.device:
@@ -137,7 +150,7 @@ def build_runner(
     policy_class = load_policy_class(policy_name)
     if config is None:
         config = build_config(policy_class.config_class, preset, overrides)
-    spec = make_policy_spec(task, obs_mode, policy_class)
+    spec = make_policy_spec(task, obs_mode, policy_class, config)
     try:
         policy = policy_class(config, spec)
     except UsageError:

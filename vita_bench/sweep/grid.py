@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from vita_bench.errors import UsageError
+from vita_bench.policies.config import PAPER_PRESET
 from vita_bench.runspec import EvalProtocol, RunSpec, short_hash
 
 
@@ -71,7 +72,7 @@ class SweepSpec:
     overrides: dict[str, str] = field(default_factory=dict)
     """``--set`` values every job shares."""
     steps: int | None = None
-    batch_size: int = 128
+    batch_size: int | None = None
     demo_episodes: int | None = None
     demo_seed: int = 0
     demos_path: str | None = None
@@ -173,11 +174,12 @@ class Job:
 
 
 def _run_flags(spec: SweepSpec, task: str, policy: str, seed: int, overrides: dict[str, str]) -> list[str]:
+    # --preset always: without one, `eval` on a CPU worker would pick the CPU image recipe, another run
     flags = ["--task", task, "--policy", policy, "--obs", spec.obs, "--seed", str(seed),
-             "--batch-size", str(spec.batch_size), "--demo-seed", str(spec.demo_seed),
+             "--preset", spec.preset or PAPER_PRESET, "--demo-seed", str(spec.demo_seed),
              "--episodes", str(spec.episodes), "--eval-seed", str(spec.eval_seed)]
-    for flag, value in (("--preset", spec.preset), ("--steps", spec.steps), ("--demo-episodes", spec.demo_episodes),
-                        ("--demos-path", spec.demos_path)):
+    for flag, value in (("--steps", spec.steps), ("--batch-size", spec.batch_size),
+                        ("--demo-episodes", spec.demo_episodes), ("--demos-path", spec.demos_path)):
         if value is not None:
             flags += [flag, str(value)]
     for key, value in overrides.items():

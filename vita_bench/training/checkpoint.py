@@ -124,7 +124,7 @@ class Checkpoint:
         where = f"checkpoint {getattr(self, 'path', '(in memory)')}"
         policy_class = load_policy_class(self.run.policy)
         config = config_from_dict(policy_class.config_class, self.config, where)
-        spec = make_policy_spec(self.run.task, self.run.obs_mode, policy_class)
+        spec = make_policy_spec(self.run.task, self.run.obs_mode, policy_class, config)
         try:
             return PolicyRunner(policy_class(config, spec), self.stats)
         except (KeyError, TypeError, ValueError) as exc:

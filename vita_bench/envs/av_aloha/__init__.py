@@ -46,6 +46,8 @@ _COMMON = dict(
     image_size=(240, 320),
     crop_shape=(224, 308),  # the VITA configs: resize to 240x320, random-crop 224x308
     default_train_steps=2000,
+    cpu_image_size=(72, 96),
+    cpu_image_steps=6000,
     extra_metrics=("stage",),
 )
 

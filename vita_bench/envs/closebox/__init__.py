@@ -22,5 +22,7 @@ CLOSEBOX = register_task(
         image_size=(128, 128),
         paper_demos=200,
         default_train_steps=2000,
+        cpu_image_size=(64, 64),
+        cpu_image_steps=4000,
     )
 )

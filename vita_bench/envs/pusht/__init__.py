@@ -18,6 +18,7 @@ PUSHT = register_task(
         image_size=(96, 96),
         paper_demos=200,
         default_train_steps=10000,
+        cpu_image_steps=6000,
         extra_metrics=("coverage",),
         store_info_keys=("state",),
     )

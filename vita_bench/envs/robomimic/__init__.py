@@ -16,6 +16,7 @@ _COMMON = dict(
     camera="agentview",
     image_size=(84, 84),
     default_train_steps=2000,
+    cpu_image_steps=4000,
 )
 
 CAN = register_task(

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from vita_bench.policies.config import PolicyConfig, check_choice, check_nonnegative, check_positive
+from vita_bench.policies.config import CPU_IMAGE_RECIPE, PolicyConfig, check_choice, check_nonnegative, check_positive
 
 
 @dataclass
@@ -49,6 +49,8 @@ class ACTConfig(PolicyConfig):
 
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         "cpu": {
+            **CPU_IMAGE_RECIPE,
+            "backbone_lr_scale": 1.0,  # the CPU recipe's conv trunk learns from scratch
             "dim_model": 128,
             "n_heads": 4,
             "dim_feedforward": 512,

@@ -28,15 +28,16 @@ ACTIVATIONS = {"relu": F.relu, "gelu": F.gelu, "glu": F.glu}
 
 
 class FeatureMapObserver(ImageObserver):
-    """The shared image observer (normalization, crop, frozen-BN ResNet-18), stopping at the
-    layer-4 feature map (B, 512, h, w) instead of pooling it."""
+    """The shared image observer (normalization, crop, trunk), stopping at the trunk's feature map
+    (B, C, h, w) instead of pooling it (C = 512 for ResNet-18's layer 4)."""
 
     def __init__(self, spec: PolicySpec, config):
         super().__init__(spec, config, grid=False)
+        self.pool = None  # the map is what ACT attends to
         self.out_shape = (FEATURE_DIM,)
 
     def forward(self, obs):
-        return self.backbone(self.crop((obs["image"] - self.mean) / self.std))
+        return self.feature_map(obs)
 
 
 def sinusoid_table_1d(n: int, dim: int) -> torch.Tensor:
@@ -171,7 +172,7 @@ class ACTPolicy(Policy):
         self.latent_proj = nn.Linear(config.latent_dim, d)
         self.state_proj = nn.Linear(S, d)
         if self.image_mode:
-            self.obs_proj = nn.Conv2d(FEATURE_DIM, d, kernel_size=1)
+            self.obs_proj = nn.Conv2d(self.observer.feature_channels, d, kernel_size=1)
             self.pos_1d = nn.Embedding(2, d)
         else:
             self.obs_proj = nn.Linear(self.observer.out_dim, d)

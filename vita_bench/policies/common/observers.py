@@ -1,53 +1,29 @@
-"""Shared observation encoders: ResNet-18 for images, an MLP for low-dimensional state.
+"""Shared observation encoders: an image trunk for images, an MLP for low-dimensional state.
 
-The image observer follows the reference code: ResNet-18 with frozen batch-norm statistics, one
-random crop offset per batch in training and per episode at evaluation (unless
+The image observer follows the reference code by default: ResNet-18 with frozen batch-norm
+statistics, one random crop offset per batch in training and per episode at evaluation (unless
 ``eval_crop="center"``), ImageNet pixel normalization, and either a global-average-pooled 512 vector
 (concatenated after the state) or a 3x3 grid of 512-d tokens with a projected state token in front.
+The config can swap the trunk (``vision_backbone``), the pooling (``vision_pool``) and the crop
+offsets (``crop_offsets="sample"``: one per sample, a random-shift augmentation); see
+:mod:`vita_bench.policies.common.vision`.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import torch
 import torch.nn.functional as F
-import torchvision
 from torch import nn
-from torchvision.ops.misc import FrozenBatchNorm2d
 
 from vita_bench.errors import UsageError
 from vita_bench.policies import noise
 from vita_bench.policies.base import PolicySpec
+from vita_bench.policies.common.vision import SpatialSoftmax, crop_rows, make_trunk
 from vita_bench.policies.config import PolicyConfig
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
 FEATURE_DIM = 512
-
-
-def resnet18_trunk(weights: str | None) -> nn.Sequential:
-    """ResNet-18 without its pooling and classifier, batch norm frozen.
-
-    ``weights``: ``None`` (random init), ``"imagenet"`` (torchvision's weights API, which needs
-    network access or a populated torch hub cache) or the path of a saved state dict.
-    """
-    if weights == "imagenet":
-        net = torchvision.models.resnet18(
-            weights=torchvision.models.ResNet18_Weights.IMAGENET1K_V1, norm_layer=FrozenBatchNorm2d
-        )
-    else:
-        net = torchvision.models.resnet18(weights=None, norm_layer=FrozenBatchNorm2d)
-        if weights is not None:
-            path = Path(weights)
-            if not path.is_file():
-                raise UsageError(f"backbone weights file {path} does not exist")
-            try:
-                state = torch.load(path, map_location="cpu", weights_only=True)
-                net.load_state_dict(state, strict=False)
-            except Exception as exc:  # torch raises many kinds for a bad file
-                raise UsageError(f"backbone weights file {path} is unreadable: {exc}") from exc
-    return nn.Sequential(*list(net.children())[:-2])
 
 
 class ImageObserver(nn.Module):
@@ -60,9 +36,22 @@ class ImageObserver(nn.Module):
         self.grid = grid
         self.crop_shape = spec.crop_shape or spec.image_shape[1:]
         self.eval_crop = config.eval_crop
-        self.backbone = resnet18_trunk(config.backbone_weights)
+        self.per_sample_crops = config.crop_offsets == "sample"
+        self.backbone, self.feature_channels = make_trunk(config)
         self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
+        if grid and config.vision_pool != "avg":
+            raise UsageError("the grid variants pool the feature map into 3x3 tokens: use vision_pool=avg")
+        # A trunk narrower than 512 channels is projected, so the heads see the paper's widths.
+        c = self.feature_channels
+        if config.vision_pool == "spatial_softmax":
+            self.pool: nn.Module | None = nn.Sequential(SpatialSoftmax(c, config.spatial_keypoints),
+                                                        nn.Linear(2 * config.spatial_keypoints, FEATURE_DIM))
+        else:
+            self.pool = None
+        self.project = nn.Conv2d(c, FEATURE_DIM, 1) if grid and c != FEATURE_DIM else None
+        if self.pool is None and not grid and c != FEATURE_DIM:
+            self.pool = nn.Sequential(nn.AdaptiveAvgPool2d(1), nn.Flatten(), nn.Linear(c, FEATURE_DIM))
         if grid:
             self.state_token = nn.Linear(spec.state_dim, FEATURE_DIM)
             self.out_shape: tuple[int, ...] = (10, FEATURE_DIM)
@@ -83,19 +72,28 @@ class ImageObserver(nn.Module):
             return image[..., top : top + h, left : left + w]
         tops, lefts = noise.randint(H - h + 1, len(image)), noise.randint(W - w + 1, len(image))
         if tops is not None:  # evaluation: each episode's crops come from its own stream
-            return torch.stack([row[:, t : t + h, x : x + w] for row, t, x in zip(image, tops, lefts)])
+            return crop_rows(image, torch.tensor(tops), torch.tensor(lefts), h, w)
+        if self.per_sample_crops and self.training:
+            n = len(image)
+            return crop_rows(image, torch.randint(0, H - h + 1, (n,)), torch.randint(0, W - w + 1, (n,)), h, w)
         top = int(torch.randint(0, H - h + 1, (1,)))
         left = int(torch.randint(0, W - w + 1, (1,)))
         return image[..., top : top + h, left : left + w]
 
+    def feature_map(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The trunk's (B, C, h', w') map of the normalized, cropped image."""
+        return self.backbone(self.crop((obs["image"] - self.mean) / self.std))
+
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
-        image = (obs["image"] - self.mean) / self.std
-        fmap = self.backbone(self.crop(image))
+        fmap = self.feature_map(obs)
         state = obs["state"]
         if self.grid:
+            if self.project is not None:
+                fmap = self.project(fmap)
             tokens = F.adaptive_avg_pool2d(fmap, 3).flatten(2).transpose(1, 2)
             return torch.cat([self.state_token(state).unsqueeze(1), tokens], dim=1)
-        return torch.cat([state, fmap.mean(dim=(2, 3))], dim=-1)
+        features = self.pool(fmap) if self.pool is not None else fmap.mean(dim=(2, 3))
+        return torch.cat([state, features], dim=-1)
 
 
 class StateObserver(nn.Module):

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from vita_bench.errors import UsageError
-from vita_bench.policies.config import PolicyConfig, check_choice, check_nonnegative, check_positive
+from vita_bench.policies.config import CPU_IMAGE_RECIPE, PolicyConfig, check_choice, check_nonnegative, check_positive
 
 
 @dataclass
@@ -45,6 +45,8 @@ class DPConfig(PolicyConfig):
 
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         "cpu": {
+            **CPU_IMAGE_RECIPE,
+            "backbone_lr_scale": 1.0,  # the CPU recipe's conv trunk learns from scratch
             "down_dims": (64, 128, 256),
             "step_embed_dim": 64,
             "state_hidden_dim": 256,

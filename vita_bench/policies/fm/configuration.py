@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from vita_bench.policies.config import PolicyConfig, check_nonnegative, check_positive
+from vita_bench.policies.config import CPU_IMAGE_RECIPE, PolicyConfig, check_nonnegative, check_positive
 
 VARIANTS = ("transformer", "mlp", "unet", "cross")
 
@@ -49,6 +49,7 @@ class FMConfig(PolicyConfig):
     variants: ClassVar[tuple[str, ...]] = VARIANTS
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         "cpu": {
+            **CPU_IMAGE_RECIPE,
             "hidden_dim": 128,
             "num_layers": 2,
             "num_heads": 4,

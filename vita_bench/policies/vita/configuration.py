@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from vita_bench.policies.config import PolicyConfig, check_nonnegative, check_positive
+from vita_bench.policies.config import CPU_IMAGE_RECIPE, PolicyConfig, check_nonnegative, check_positive
 
 VARIANTS = ("mlp", "grid")
 
@@ -61,6 +61,7 @@ class VITAConfig(PolicyConfig):
     presets: ClassVar[dict[str, dict[str, Any]]] = {
         # The quick main job: 10000 PushT steps of batch 128, 9-12 minutes on a 2-core CPU.
         "cpu": {
+            **CPU_IMAGE_RECIPE,
             "latent_dim": 128,
             "flow_layers": 2,
             "decoder_blocks": 1,

@@ -1,0 +1,119 @@
+"""Training-step speed of the paper's image recipe and the CPU image recipe, per task family.
+
+For each family's representative task, recipe (``paper``: the config's defaults at the task's
+camera size; ``cpu``: ``--preset cpu``, the family's CPU image recipe), thread count and
+precision (``fp32``, or ``bf16`` autocast around the forward pass), one process builds the
+policy as ``vita-bench train`` would, feeds it from a :class:`WindowSampler` over an in-memory
+store of random uint8 frames at the recipe's camera size, and times whole optimizer steps. It
+prints the data time (sampling and conversion to tensors), the step time, steps/s and the data
+share of the step. The paper recipe is timed at ``--paper-batch`` rows (it takes about a minute a
+step at batch 128 on a 2-core CPU) and scaled to its batch; the scaled rows say so.
+
+    python benchmarks/train_step_speed.py                       # every family, both recipes
+    python benchmarks/train_step_speed.py --families pusht --recipes cpu --threads 1,2
+
+Run it with nothing else on the machine: the figures are wall-clock times.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+import time
+
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+import numpy as np
+import pandas as pd
+import torch
+
+from vita_bench.datasets.sampler import WindowSampler
+from vita_bench.datasets.store import EpisodeStore
+from vita_bench.envs import get_task
+from vita_bench.pipeline import plan_run
+from vita_bench.policies.runner import build_runner
+from vita_bench.training.schedule import make_optimizer
+
+FAMILY_TASKS = {"pusht": "PushT", "av_aloha": "ThreadNeedle", "robomimic": "Square", "closebox": "CloseBox"}
+EPISODES, EPISODE_STEPS = 8, 120
+
+
+def random_store(task: str, image_size: tuple[int, int]) -> EpisodeStore:
+    """Episodes of random numbers in the task's widths, with random uint8 frames."""
+    t, rng = get_task(task), np.random.default_rng(0)
+    episodes = [{
+        "agent_pos": rng.standard_normal((EPISODE_STEPS, t.state_dim), dtype=np.float32),
+        "environment_state": rng.standard_normal((EPISODE_STEPS, t.env_state_dim), dtype=np.float32),
+        "action": rng.standard_normal((EPISODE_STEPS, t.action_dim), dtype=np.float32),
+        "img": rng.integers(0, 256, (EPISODE_STEPS, *image_size, 3), dtype=np.uint8),
+    } for _ in range(EPISODES)]
+    store = EpisodeStore.from_episodes(episodes)
+    widths = {"agent_pos": t.state_dim, "environment_state": t.env_state_dim, "action": t.action_dim}
+    store.attrs["stats"] = {k: {"mean": [0.0] * d, "std": [1.0] * d, "min": [-1.0] * d, "max": [1.0] * d}
+                            for k, d in widths.items()}
+    return store
+
+
+def time_steps(task: str, policy: str, recipe: str, threads: int, precision: str, steps: int,
+               batch: int | None) -> dict:
+    run = plan_run(task, policy, "image", None if recipe == "paper" else recipe)
+    size = run.spec.demos.image_size or get_task(task).image_size
+    store = random_store(task, size)
+    runner = build_runner(policy, task, "image", store.attrs["stats"], config=run.config)
+    rows = batch or run.spec.batch_size
+    sampler = WindowSampler(store, "image", runner.spec.horizon, runner.spec.n_action_steps)
+    optimizer = make_optimizer(runner.policy)
+    autocast = (torch.autocast("cpu", dtype=torch.bfloat16) if precision == "bf16" else contextlib.nullcontext())
+    torch.set_num_threads(threads)
+    runner.train()
+    data_s, step_s = [], []
+    for step in range(steps + 1):  # step 0 warms up (allocations, oneDNN kernels) and is not counted
+        t0 = time.perf_counter()
+        tensors = runner.training_batch(sampler.batch_at(step, rows, seed=0))
+        t1 = time.perf_counter()
+        with autocast:
+            loss, _ = runner.policy.compute_loss(tensors)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        t2 = time.perf_counter()
+        if step:
+            data_s.append(t1 - t0)
+            step_s.append(t2 - t0)
+    scale = run.spec.batch_size / rows
+    step_mean = float(np.mean(step_s)) * scale
+    return {
+        "family": get_task(task).family, "task": task, "recipe": recipe, "image": "{}x{}".format(*size),
+        "encoder": run.config.vision_backbone, "batch": run.spec.batch_size,
+        "timed batch": rows, "threads": threads, "precision": precision,
+        "data ms": round(float(np.mean(data_s)) * scale * 1000, 1), "step ms": round(step_mean * 1000, 1),
+        "steps/s": round(1.0 / step_mean, 3), "data share": f"{np.mean(data_s) / np.mean(step_s):.1%}",
+        "budget": run.spec.steps, "budget h": round(step_mean * run.spec.steps / 3600, 2),
+    }
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--families", default=",".join(FAMILY_TASKS), help="task families: " + ", ".join(FAMILY_TASKS))
+    p.add_argument("--policy", default="vita")
+    p.add_argument("--recipes", default="paper,cpu")
+    p.add_argument("--threads", default="1,2")
+    p.add_argument("--precisions", default="fp32,bf16")
+    p.add_argument("--steps", type=int, default=5, help="timed steps per row (after one untimed)")
+    p.add_argument("--paper-batch", type=int, default=8, help="rows the paper recipe is timed at")
+    args = p.parse_args()
+    rows = []
+    for family in args.families.split(","):
+        for recipe in args.recipes.split(","):
+            for threads in (int(t) for t in args.threads.split(",")):
+                for precision in args.precisions.split(","):
+                    batch = args.paper_batch if recipe == "paper" else None
+                    steps = min(args.steps, 2) if recipe == "paper" else args.steps
+                    rows.append(time_steps(FAMILY_TASKS[family], args.policy, recipe, threads, precision, steps, batch))
+                    print(" ".join(f"{k}={v}" for k, v in rows[-1].items()), flush=True)
+    print(pd.DataFrame(rows).to_string(index=False))
+
+
+if __name__ == "__main__":
+    main()

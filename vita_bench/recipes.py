@@ -1,0 +1,111 @@
+"""Which recipe an image run uses on this machine: the paper's on CUDA, the CPU image recipe without.
+
+Image training at the paper's sizes takes days on a CPU (ResNet-18 on 224x308 crops). When
+``eval`` or ``train`` is asked for image observations without a preset on a machine without CUDA,
+:func:`plan_for_device` times a few training steps of the paper recipe, says what it would cost
+here, and plans the run under the policy's ``cpu`` preset instead, which with images is the task
+family's CPU image recipe (:data:`vita_bench.policies.config.CPU_IMAGE_RECIPE`, the family's
+``cpu_image_size`` and ``cpu_image_steps``). ``--preset paper`` keeps the paper recipe, with the
+estimate printed first. A run whose checkpoint is already trained is used as it is.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+import numpy as np
+import torch
+
+from vita_bench.pipeline import PlannedRun, Say
+from vita_bench.policies.config import PAPER_PRESET
+from vita_bench.policies.registry import load_policy_class
+from vita_bench.policies.runner import build_runner
+from vita_bench.threads import compute_threads
+
+CPU_PRESET = "cpu"
+TIMED_BATCH = 8
+"""Rows of each timed step; the estimate scales the per-row time to the run's batch."""
+
+
+def _random_stats(run: PlannedRun) -> dict:
+    from vita_bench.envs import get_task
+
+    t = get_task(run.spec.task)
+    widths = {"agent_pos": t.state_dim, "environment_state": t.env_state_dim, "action": t.action_dim}
+    return {k: {"mean": [0.0] * d, "std": [1.0] * d, "min": [-1.0] * d, "max": [1.0] * d} for k, d in widths.items()}
+
+
+def step_seconds(run: PlannedRun, device: torch.device, steps: int = 2, batch: int = TIMED_BATCH) -> float:
+    """Seconds one training step of ``run`` takes here, from ``steps`` timed steps (after one
+    untimed) of ``batch`` random rows (at most the run's batch), scaled to the run's batch size."""
+    batch = min(batch, run.spec.batch_size)
+    runner = build_runner(run.spec.policy, run.spec.task, run.spec.obs_mode, _random_stats(run),
+                          config=run.config).to(device)
+    spec = runner.spec
+    rng = np.random.default_rng(0)
+    rows = {"state": rng.standard_normal((batch, spec.state_dim), dtype=np.float32),
+            "action": rng.standard_normal((batch, spec.horizon, spec.action_dim), dtype=np.float32),
+            "action_is_pad": np.zeros((batch, spec.horizon), dtype=bool)}
+    if spec.image_shape is not None:
+        rows["image"] = rng.integers(0, 256, (batch, *spec.image_shape[1:], 3), dtype=np.uint8)
+    optimizer = torch.optim.AdamW(runner.parameters(), lr=1e-6)
+    runner.train()
+    with compute_threads(device):
+        for i in range(steps + 1):
+            if i == 1:
+                start = time.perf_counter()
+            loss, _ = runner.policy.compute_loss(runner.training_batch(rows))
+            optimizer.zero_grad()
+            loss.backward()
+            optimizer.step()
+        elapsed = time.perf_counter() - start
+    return elapsed / steps * run.spec.batch_size / batch
+
+
+def duration_text(seconds: float) -> str:
+    if seconds >= 2 * 86400:
+        return f"{seconds / 86400:.1f} days"
+    if seconds >= 2 * 3600:
+        return f"{seconds / 3600:.0f} hours"
+    return f"{seconds / 60:.0f} minutes"
+
+
+def _paper_cost(run: PlannedRun, device: torch.device) -> str:
+    seconds = step_seconds(run, device)
+    h, w = run.spec.demos.image_size or _task_size(run)
+    return (f"the paper's image recipe ({run.spec.policy} on {run.spec.task}, {h}x{w} images, "
+            f"{getattr(run.config, 'vision_backbone', 'its encoder')}, batch {run.spec.batch_size}, "
+            f"{run.spec.steps} steps) would take about {duration_text(seconds * run.spec.steps)} of training "
+            f"here ({seconds:.1f} s a step, timed over 2 steps of batch {min(TIMED_BATCH, run.spec.batch_size)})")
+
+
+def _task_size(run: PlannedRun) -> tuple[int, int]:
+    from vita_bench.envs import get_task
+
+    return get_task(run.spec.task).image_size
+
+
+def plan_for_device(plan: Callable[[str | None], PlannedRun], preset: str | None, obs_mode: str,
+                    device: torch.device, trained: Callable[[PlannedRun], bool], say: Say = print) -> PlannedRun:
+    """The run ``eval``/``train`` should use: ``plan(preset)``, except that image training without a
+    preset on a CPU-only machine becomes ``plan("cpu")`` (when the policy has that preset), and says so.
+
+    ``trained(run)`` tells whether a run's checkpoint is complete (then nothing is trained and the
+    run is used as named)."""
+    run = plan(preset)
+    if obs_mode != "image" or device.type != "cpu" or run.spec.preset is not None or trained(run):
+        return run
+    has_cpu_recipe = CPU_PRESET in getattr(load_policy_class(run.spec.policy).config_class, "presets", {})
+    cost = _paper_cost(run, device)
+    if preset == PAPER_PRESET or not has_cpu_recipe:
+        hint = (f"; `--preset {CPU_PRESET}` is the CPU image recipe" if has_cpu_recipe
+                else f"; policy {run.spec.policy!r} has no {CPU_PRESET!r} preset, so it trains as asked")
+        say(f"no CUDA here: {cost}{hint}")
+        return run
+    cpu = plan(CPU_PRESET)
+    h, w = cpu.spec.demos.image_size or _task_size(cpu)
+    say(f"no CUDA here: {cost}. Using the CPU image recipe instead (--preset {CPU_PRESET}: {h}x{w} images, "
+        f"{cpu.config.vision_backbone} trunk, batch {cpu.spec.batch_size}, {cpu.spec.steps} steps); "
+        f"pass --preset {PAPER_PRESET} for the paper's")
+    return cpu
