@@ -33,6 +33,7 @@ from vita_bench.datasets.store import EpisodeStore
 from vita_bench.envs import get_task
 from vita_bench.pipeline import plan_run
 from vita_bench.policies.runner import build_runner
+from vita_bench.recipes import identity_stats
 from vita_bench.training.schedule import make_optimizer
 
 FAMILY_TASKS = {"pusht": "PushT", "av_aloha": "ThreadNeedle", "robomimic": "Square", "closebox": "CloseBox"}
@@ -48,11 +49,7 @@ def random_store(task: str, image_size: tuple[int, int]) -> EpisodeStore:
         "action": rng.standard_normal((EPISODE_STEPS, t.action_dim), dtype=np.float32),
         "img": rng.integers(0, 256, (EPISODE_STEPS, *image_size, 3), dtype=np.uint8),
     } for _ in range(EPISODES)]
-    store = EpisodeStore.from_episodes(episodes)
-    widths = {"agent_pos": t.state_dim, "environment_state": t.env_state_dim, "action": t.action_dim}
-    store.attrs["stats"] = {k: {"mean": [0.0] * d, "std": [1.0] * d, "min": [-1.0] * d, "max": [1.0] * d}
-                            for k, d in widths.items()}
-    return store
+    return EpisodeStore.from_episodes(episodes, attrs={"stats": identity_stats(task)})
 
 
 def time_steps(task: str, policy: str, recipe: str, threads: int, precision: str, steps: int,

@@ -9,13 +9,15 @@ import pytest
 import torch
 from policy_contract import STATS
 
+import vita_bench
 from vita_bench.cli import main
 from vita_bench.datasets.store import EpisodeStore
-from vita_bench.envs import get_task
+from vita_bench.envs import get_task, make_env
 from vita_bench.errors import UsageError
 from vita_bench.pipeline import demo_store_path, plan_run
 from vita_bench.policies.common.vision import SpatialSoftmax, conv_trunk, crop_rows
 from vita_bench.policies.runner import build_runner
+from vita_bench.recipes import identity_stats
 from vita_bench.runspec import DemoSpec
 from vita_bench.training.checkpoint import Checkpoint
 
@@ -63,18 +65,12 @@ def test_training_crops_differ_per_sample_only_with_sample_offsets():
 def test_cpu_preset_sizes_cameras_by_family():
     for task, size, crop in [("ThreadNeedle", (72, 96), (67, 92)), ("CloseBox", (64, 64), (56, 56)),
                              ("PushT", (96, 96), (84, 84)), ("Square", (84, 84), (74, 74))]:
-        spec = build_runner("vita", task, "image", _stats(task), "cpu").spec
+        spec = build_runner("vita", task, "image", identity_stats(task), "cpu").spec
         assert spec.image_shape == (3, *size) and spec.crop_shape == crop, task
-    paper = build_runner("vita", "ThreadNeedle", "image", _stats("ThreadNeedle"), None, {"latent_dim": "32"}).spec
+    paper = build_runner("vita", "ThreadNeedle", "image", identity_stats("ThreadNeedle"), None, {"latent_dim": "32"}).spec
     assert paper.image_shape == (3, 240, 320) and paper.crop_shape == (224, 308)
-    sized = build_runner("vita", "ThreadNeedle", "image", _stats("ThreadNeedle"), "cpu", {"image_size": "48x64"}).spec
+    sized = build_runner("vita", "ThreadNeedle", "image", identity_stats("ThreadNeedle"), "cpu", {"image_size": "48x64"}).spec
     assert sized.image_shape == (3, 48, 64) and sized.crop_shape == (45, 62)
-
-
-def _stats(task):
-    t = get_task(task)
-    dims = {"agent_pos": t.state_dim, "environment_state": t.env_state_dim, "action": t.action_dim}
-    return {k: {"mean": [0.0] * n, "std": [1.0] * n, "min": [-1.0] * n, "max": [1.0] * n} for k, n in dims.items()}
 
 
 @pytest.mark.parametrize("key, value", [("image_size", "12x12"), ("image_size", "big"), ("vision_backbone", "vgg"),
@@ -141,6 +137,16 @@ def test_cpu_image_preset_trains_and_evaluates_each_family(tmp_path, monkeypatch
     assert EpisodeStore.load(store).data["img"].shape[1:3] == size
     (last,) = (tmp_path / "runs" / task).glob("*/last.pt")
     assert Checkpoint.load(last).build_runner().spec.image_shape == (3, *size)
+    # the public load API makes the env the policy was trained to see, and refuses another size
+    policy = vita_bench.load_policy(last)
+    env = make_env(task, **policy.env_kwargs)
+    obs, _ = env.reset(seed=0)
+    assert policy.predict(obs)[0].shape == (spec.action_dim,)
+    env.close()
+    wrong = {**obs, "pixels": {spec.camera: np.zeros((size[0] + 8, size[1], 3), np.uint8)}}
+    with pytest.raises(UsageError, match="the policy sees {}x{} images".format(*size)):
+        policy.reset()
+        policy.predict(wrong)
 
 
 def test_eval_without_cuda_picks_the_cpu_image_recipe_and_says_why(tmp_path, monkeypatch, capsys):

@@ -11,7 +11,7 @@ an imported SB3 model) on raw environment observations, executing each predicted
     from vita_bench.envs import make_env
 
     policy = vita_bench.load_policy("runs/PushT/<run>/last.pt")
-    env = make_env("PushT", render_pixels=False)  # a state-mode checkpoint; image mode: see FlattenPixels
+    env = make_env(policy.task, **policy.env_kwargs)  # the camera (and its size) the policy was trained on
     mean_reward, std_reward = evaluate_policy(policy, env, n_eval_episodes=5)
 
 Actions are in the task's own units (use an environment without :func:`vita_bench.wrappers.unit_actions`).
@@ -43,6 +43,15 @@ class CheckpointPredictor:
         self._memories: list[dict] = []
         """One episode memory per environment (:mod:`vita_bench.policies.episode_memory`), as in evaluation."""
 
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """``make_env(self.task, **env_kwargs)`` options for the observations this policy was trained
+        on: no camera in state mode, else the camera at the policy's size (a CPU image recipe's is
+        not the task's)."""
+        if self.obs_mode != "image":
+            return {"render_pixels": False}
+        return {"render_pixels": True, "image_size": self.runner.camera_size}
+
     def reset(self) -> None:
         """Forget every queued action (call at the start of each episode when not passing ``episode_start``)."""
         self._queues, self._memories = [], []
@@ -64,6 +73,10 @@ class CheckpointPredictor:
                                  f"or obs[{key!r}]")
             obs = {**obs, "pixels": {self.camera: obs[key]}}
         batch = policy_observation(obs, self.obs_mode, self.camera)
+        if self.obs_mode == "image" and tuple(batch["image"].shape[-3:-1]) != self.runner.camera_size:
+            raise UsageError("the policy sees {}x{} images; got {}x{} (make the env with "
+                             "`make_env(policy.task, **policy.env_kwargs)`)".format(
+                                 *self.runner.camera_size, *batch["image"].shape[-3:-1]))
         return ({k: v[None] for k, v in batch.items()} if single else batch), single
 
     def predict(self, observation: Any, state: Any = None, episode_start: np.ndarray | None = None,

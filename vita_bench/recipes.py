@@ -28,10 +28,11 @@ TIMED_BATCH = 8
 """Rows of each timed step; the estimate scales the per-row time to the run's batch."""
 
 
-def _random_stats(run: PlannedRun) -> dict:
+def identity_stats(task: str) -> dict:
+    """Normalization statistics of ``task``'s widths that leave values as they are (for timing)."""
     from vita_bench.envs import get_task
 
-    t = get_task(run.spec.task)
+    t = get_task(task)
     widths = {"agent_pos": t.state_dim, "environment_state": t.env_state_dim, "action": t.action_dim}
     return {k: {"mean": [0.0] * d, "std": [1.0] * d, "min": [-1.0] * d, "max": [1.0] * d} for k, d in widths.items()}
 
@@ -40,7 +41,7 @@ def step_seconds(run: PlannedRun, device: torch.device, steps: int = 2, batch: i
     """Seconds one training step of ``run`` takes here, from ``steps`` timed steps (after one
     untimed) of ``batch`` random rows (at most the run's batch), scaled to the run's batch size."""
     batch = min(batch, run.spec.batch_size)
-    runner = build_runner(run.spec.policy, run.spec.task, run.spec.obs_mode, _random_stats(run),
+    runner = build_runner(run.spec.policy, run.spec.task, run.spec.obs_mode, identity_stats(run.spec.task),
                           config=run.config).to(device)
     spec = runner.spec
     rng = np.random.default_rng(0)
