@@ -6,8 +6,8 @@ precision (``fp32``, or ``bf16`` autocast around the forward pass), one process 
 policy as ``vita-bench train`` would, feeds it from a :class:`WindowSampler` over an in-memory
 store of random uint8 frames at the recipe's camera size, and times whole optimizer steps. It
 prints the data time (sampling and conversion to tensors), the step time, steps/s and the data
-share of the step. The paper recipe is timed at ``--paper-batch`` rows (it takes about a minute a
-step at batch 128 on a 2-core CPU) and scaled to its batch; the scaled rows say so.
+share of the step. The paper recipe (tens of seconds a step at batch 128 on a 2-core CPU) is timed
+at batch 2 and ``--paper-batch`` and extrapolated to its batch; those rows say so ("timed at").
 
     python benchmarks/train_step_speed.py                       # every family, both recipes
     python benchmarks/train_step_speed.py --families pusht --recipes cpu --threads 1,2
@@ -33,7 +33,7 @@ from vita_bench.datasets.store import EpisodeStore
 from vita_bench.envs import get_task
 from vita_bench.pipeline import plan_run
 from vita_bench.policies.runner import build_runner
-from vita_bench.recipes import identity_stats
+from vita_bench.recipes import extrapolate, identity_stats
 from vita_bench.training.schedule import make_optimizer
 
 FAMILY_TASKS = {"pusht": "PushT", "av_aloha": "ThreadNeedle", "robomimic": "Square", "closebox": "CloseBox"}
@@ -54,38 +54,47 @@ def random_store(task: str, image_size: tuple[int, int]) -> EpisodeStore:
 
 def time_steps(task: str, policy: str, recipe: str, threads: int, precision: str, steps: int,
                batch: int | None) -> dict:
+    """One row: ``steps`` timed optimizer steps at the run's batch, or (``batch`` given) at batch 2
+    and ``batch``, extrapolated to the run's batch (:func:`vita_bench.recipes.extrapolate`)."""
     run = plan_run(task, policy, "image", None if recipe == "paper" else recipe)
     size = run.spec.demos.image_size or get_task(task).image_size
     store = random_store(task, size)
     runner = build_runner(policy, task, "image", store.attrs["stats"], config=run.config)
-    rows = batch or run.spec.batch_size
     sampler = WindowSampler(store, "image", runner.spec.horizon, runner.spec.n_action_steps)
     optimizer = make_optimizer(runner.policy)
     autocast = (torch.autocast("cpu", dtype=torch.bfloat16) if precision == "bf16" else contextlib.nullcontext())
     torch.set_num_threads(threads)
     runner.train()
-    data_s, step_s = [], []
-    for step in range(steps + 1):  # step 0 warms up (allocations, oneDNN kernels) and is not counted
-        t0 = time.perf_counter()
-        tensors = runner.training_batch(sampler.batch_at(step, rows, seed=0))
-        t1 = time.perf_counter()
-        with autocast:
-            loss, _ = runner.policy.compute_loss(tensors)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
-        t2 = time.perf_counter()
-        if step:
-            data_s.append(t1 - t0)
-            step_s.append(t2 - t0)
-    scale = run.spec.batch_size / rows
-    step_mean = float(np.mean(step_s)) * scale
+
+    def timed(rows: int) -> tuple[float, float]:
+        data_s, step_s = [], []
+        for step in range(steps + 1):  # step 0 warms up (allocations, oneDNN kernels) and is not counted
+            t0 = time.perf_counter()
+            tensors = runner.training_batch(sampler.batch_at(step, rows, seed=0))
+            t1 = time.perf_counter()
+            with autocast:
+                loss, _ = runner.policy.compute_loss(tensors)
+            optimizer.zero_grad(set_to_none=True)
+            loss.backward()
+            optimizer.step()
+            if step:
+                data_s.append(t1 - t0)
+                step_s.append(time.perf_counter() - t0)
+        return float(np.mean(data_s)), float(np.mean(step_s))
+
+    full = run.spec.batch_size
+    if batch is None:
+        data_mean, step_mean = timed(full)
+    else:
+        (d1, s1), (d2, s2) = timed(2), timed(batch)
+        data_mean = extrapolate((2, d1), (batch, d2), full)
+        step_mean = extrapolate((2, s1), (batch, s2), full)
     return {
         "family": get_task(task).family, "task": task, "recipe": recipe, "image": "{}x{}".format(*size),
-        "encoder": run.config.vision_backbone, "batch": run.spec.batch_size,
-        "timed batch": rows, "threads": threads, "precision": precision,
-        "data ms": round(float(np.mean(data_s)) * scale * 1000, 1), "step ms": round(step_mean * 1000, 1),
-        "steps/s": round(1.0 / step_mean, 3), "data share": f"{np.mean(data_s) / np.mean(step_s):.1%}",
+        "encoder": run.config.vision_backbone, "batch": full,
+        "timed at": f"2, {batch}" if batch else str(full), "threads": threads, "precision": precision,
+        "data ms": round(data_mean * 1000, 1), "step ms": round(step_mean * 1000, 1),
+        "steps/s": round(1.0 / step_mean, 3), "data share": f"{data_mean / step_mean:.1%}",
         "budget": run.spec.steps, "budget h": round(step_mean * run.spec.steps / 3600, 2),
     }
 

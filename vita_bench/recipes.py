@@ -25,7 +25,7 @@ from vita_bench.threads import compute_threads
 
 CPU_PRESET = "cpu"
 TIMED_BATCH = 8
-"""Rows of each timed step; the estimate scales the per-row time to the run's batch."""
+"""The larger batch the paper recipe is timed at (with batch 2); see :func:`extrapolate`."""
 
 
 def identity_stats(task: str) -> dict:
@@ -37,31 +37,45 @@ def identity_stats(task: str) -> dict:
     return {k: {"mean": [0.0] * d, "std": [1.0] * d, "min": [-1.0] * d, "max": [1.0] * d} for k, d in widths.items()}
 
 
-def step_seconds(run: PlannedRun, device: torch.device, steps: int = 2, batch: int = TIMED_BATCH) -> float:
-    """Seconds one training step of ``run`` takes here, from ``steps`` timed steps (after one
-    untimed) of ``batch`` random rows (at most the run's batch), scaled to the run's batch size."""
-    batch = min(batch, run.spec.batch_size)
-    runner = build_runner(run.spec.policy, run.spec.task, run.spec.obs_mode, identity_stats(run.spec.task),
-                          config=run.config).to(device)
-    spec = runner.spec
-    rng = np.random.default_rng(0)
+def extrapolate(small: tuple[int, float], large: tuple[int, float], batch: int) -> float:
+    """Step seconds at ``batch`` from (rows, seconds) timed at two smaller batches: a fixed part
+    (the optimizer over every weight, per-step kernels) plus a per-row part."""
+    (b1, t1), (b2, t2) = small, large
+    if b2 == b1:
+        return t2 * batch / b2
+    per_row = max((t2 - t1) / (b2 - b1), 0.0)
+    return max(t2 + per_row * (batch - b2), t2)
+
+
+def _timed_steps(runner, batch: int, steps: int, optimizer) -> float:
+    spec, rng = runner.spec, np.random.default_rng(0)
     rows = {"state": rng.standard_normal((batch, spec.state_dim), dtype=np.float32),
             "action": rng.standard_normal((batch, spec.horizon, spec.action_dim), dtype=np.float32),
             "action_is_pad": np.zeros((batch, spec.horizon), dtype=bool)}
     if spec.image_shape is not None:
         rows["image"] = rng.integers(0, 256, (batch, *spec.image_shape[1:], 3), dtype=np.uint8)
+    for i in range(steps + 1):  # the first step (allocations, kernel choice) is not timed
+        if i == 1:
+            start = time.perf_counter()
+        loss, _ = runner.policy.compute_loss(runner.training_batch(rows))
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+    return (time.perf_counter() - start) / steps
+
+
+def step_seconds(run: PlannedRun, device: torch.device, steps: int = 2, batch: int = TIMED_BATCH) -> float:
+    """Seconds one training step of ``run`` takes here: ``steps`` timed steps of random rows at
+    batch 2 and at ``batch`` (at most the run's), extrapolated to the run's batch size."""
+    large = min(batch, run.spec.batch_size)
+    runner = build_runner(run.spec.policy, run.spec.task, run.spec.obs_mode, identity_stats(run.spec.task),
+                          config=run.config).to(device)
     optimizer = torch.optim.AdamW(runner.parameters(), lr=1e-6)
     runner.train()
     with compute_threads(device):
-        for i in range(steps + 1):
-            if i == 1:
-                start = time.perf_counter()
-            loss, _ = runner.policy.compute_loss(runner.training_batch(rows))
-            optimizer.zero_grad()
-            loss.backward()
-            optimizer.step()
-        elapsed = time.perf_counter() - start
-    return elapsed / steps * run.spec.batch_size / batch
+        small = min(2, large)
+        timed = [(b, _timed_steps(runner, b, steps, optimizer)) for b in sorted({small, large})]
+    return extrapolate(timed[0], timed[-1], run.spec.batch_size)
 
 
 def duration_text(seconds: float) -> str:
@@ -78,7 +92,7 @@ def _paper_cost(run: PlannedRun, device: torch.device) -> str:
     return (f"the paper's image recipe ({run.spec.policy} on {run.spec.task}, {h}x{w} images, "
             f"{getattr(run.config, 'vision_backbone', 'its encoder')}, batch {run.spec.batch_size}, "
             f"{run.spec.steps} steps) would take about {duration_text(seconds * run.spec.steps)} of training "
-            f"here ({seconds:.1f} s a step, timed over 2 steps of batch {min(TIMED_BATCH, run.spec.batch_size)})")
+            f"here ({seconds:.1f} s a step, from 2 timed steps each at batch 2 and {min(TIMED_BATCH, run.spec.batch_size)})")
 
 
 def _task_size(run: PlannedRun) -> tuple[int, int]:
