@@ -174,3 +174,12 @@ def test_state_runs_keep_their_identity():
     run = plan_run("PushT", "vita", "state", "cpu")  # the README's main job: `eval ... --obs state --preset cpu`
     assert dataclasses.asdict(run.spec)["demos"]["image_size"] is None
     assert run.spec.run_id == "3bc0f3860c"
+
+
+def test_paper_cost_separates_the_fixed_part_of_a_step_from_the_per_row_part():
+    from vita_bench.recipes import duration_text, extrapolate
+
+    assert extrapolate((2, 1.0), (8, 2.2), 128) == pytest.approx(2.2 + 0.2 * 120)
+    assert extrapolate((8, 2.0), (8, 2.0), 128) == pytest.approx(32.0)  # one batch: scaled
+    assert extrapolate((2, 2.0), (8, 1.9), 128) == pytest.approx(1.9)  # noise: never below the larger batch
+    assert [duration_text(s) for s in (600, 3 * 3600, 3 * 86400)] == ["10 minutes", "3 hours", "3.0 days"]
