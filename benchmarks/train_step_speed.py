@@ -32,7 +32,7 @@ from vita_bench.datasets.sampler import WindowSampler
 from vita_bench.datasets.store import EpisodeStore
 from vita_bench.envs import get_task
 from vita_bench.pipeline import plan_run
-from vita_bench.policies.runner import build_runner
+from vita_bench.policies.runner import build_runner, camera_size
 from vita_bench.recipes import extrapolate, identity_stats
 from vita_bench.training.schedule import make_optimizer
 
@@ -57,7 +57,7 @@ def time_steps(task: str, policy: str, recipe: str, threads: int, precision: str
     """One row: ``steps`` timed optimizer steps at the run's batch, or (``batch`` given) at batch 2
     and ``batch``, extrapolated to the run's batch (:func:`vita_bench.recipes.extrapolate`)."""
     run = plan_run(task, policy, "image", None if recipe == "paper" else recipe)
-    size = run.spec.demos.image_size or get_task(task).image_size
+    size = camera_size(task, run.config)
     store = random_store(task, size)
     runner = build_runner(policy, task, "image", store.attrs["stats"], config=run.config)
     sampler = WindowSampler(store, "image", runner.spec.horizon, runner.spec.n_action_steps)

@@ -121,9 +121,10 @@ def _execution(args):
                      device=resolve_device(args.device), demo_workers=args.demo_workers, progress=not args.quiet)
 
 
-def _plan(args, device):
+def _plan(args, device, choose_recipe: bool = True):
     """The run the flags name; image training without a preset on a CPU-only ``device`` takes the
-    CPU image recipe and says so (:func:`vita_bench.recipes.plan_for_device`)."""
+    CPU image recipe and says so (:func:`vita_bench.recipes.plan_for_device`), unless
+    ``choose_recipe`` is off (a torchrun rank: its launcher chose and passed ``--preset``)."""
     from vita_bench import pipeline
     from vita_bench.policies.config import parse_overrides
     from vita_bench.recipes import plan_for_device
@@ -141,6 +142,8 @@ def _plan(args, device):
         except UsageError:  # --run-dir holds another run: this one is not trained there
             return False
 
+    if not choose_recipe:
+        return plan(args.preset)
     return plan_for_device(plan, args.preset, args.obs or "image", device, trained)
 
 
@@ -294,21 +297,24 @@ def _without_nproc(argv: list[str]) -> list[str]:
 
 def cmd_train(args) -> int:
     from vita_bench.pipeline import prepare_ranks, train_run
+    from vita_bench.policies.config import PAPER_PRESET
     from vita_bench.training.distributed import World, relaunch
 
     world = World.from_env()
-    run = _plan(args, _execution(args).device)
+    execution = _execution(args)
+    run = _plan(args, execution.device, choose_recipe=not world.distributed)
     if args.nproc > 1:
         if world.distributed:
             raise UsageError("--nproc starts its own processes; under torchrun leave it out (torchrun's "
                              "--nproc_per_node chooses them)")
-        prepare_ranks(run, args.nproc, args.data, args.runs, _execution(args), args.run_dir)
-        code = relaunch(args.nproc, _without_nproc(args.argv))
+        prepare_ranks(run, args.nproc, args.data, args.runs, execution, args.run_dir)
+        # the ranks train the run planned here, not a recipe each of them would choose again
+        chosen = ["--preset", run.spec.preset or PAPER_PRESET]
+        code = relaunch(args.nproc, _without_nproc(args.argv) + chosen)
         if code:
             print(f"vita-bench: error: training in {args.nproc} processes failed (torchrun exit code {code}; "
                   "the failing rank's error is above)", file=sys.stderr)
         return code
-    execution = _execution(args)
     if not world.is_main:  # rank 0 speaks for the run
         execution.progress = False
     say = print if world.is_main else (lambda _: None)

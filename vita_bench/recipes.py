@@ -20,7 +20,7 @@ import torch
 from vita_bench.pipeline import PlannedRun, Say
 from vita_bench.policies.config import PAPER_PRESET
 from vita_bench.policies.registry import load_policy_class
-from vita_bench.policies.runner import build_runner
+from vita_bench.policies.runner import build_runner, camera_size
 from vita_bench.threads import compute_threads
 
 CPU_PRESET = "cpu"
@@ -88,17 +88,11 @@ def duration_text(seconds: float) -> str:
 
 def _paper_cost(run: PlannedRun, device: torch.device) -> str:
     seconds = step_seconds(run, device)
-    h, w = run.spec.demos.image_size or _task_size(run)
+    h, w = camera_size(run.spec.task, run.config)
     return (f"the paper's image recipe ({run.spec.policy} on {run.spec.task}, {h}x{w} images, "
             f"{getattr(run.config, 'vision_backbone', 'its encoder')}, batch {run.spec.batch_size}, "
             f"{run.spec.steps} steps) would take about {duration_text(seconds * run.spec.steps)} of training "
             f"here ({seconds:.1f} s a step, from 2 timed steps each at batch 2 and {min(TIMED_BATCH, run.spec.batch_size)})")
-
-
-def _task_size(run: PlannedRun) -> tuple[int, int]:
-    from vita_bench.envs import get_task
-
-    return get_task(run.spec.task).image_size
 
 
 def plan_for_device(plan: Callable[[str | None], PlannedRun], preset: str | None, obs_mode: str,
@@ -119,7 +113,7 @@ def plan_for_device(plan: Callable[[str | None], PlannedRun], preset: str | None
         say(f"no CUDA here: {cost}{hint}")
         return run
     cpu = plan(CPU_PRESET)
-    h, w = cpu.spec.demos.image_size or _task_size(cpu)
+    h, w = camera_size(cpu.spec.task, cpu.config)
     say(f"no CUDA here: {cost}. Using the CPU image recipe instead (--preset {CPU_PRESET}: {h}x{w} images, "
         f"{cpu.config.vision_backbone} trunk, batch {cpu.spec.batch_size}, {cpu.spec.steps} steps); "
         f"pass --preset {PAPER_PRESET} for the paper's")

@@ -32,8 +32,7 @@ class FeatureMapObserver(ImageObserver):
     (B, C, h, w) instead of pooling it (C = 512 for ResNet-18's layer 4)."""
 
     def __init__(self, spec: PolicySpec, config):
-        super().__init__(spec, config, grid=False)
-        self.pool = None  # the map is what ACT attends to
+        super().__init__(spec, config, grid=False, pooled=False)  # the map is what ACT attends to
         self.out_shape = (FEATURE_DIM,)
 
     def forward(self, obs):

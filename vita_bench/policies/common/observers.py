@@ -26,10 +26,23 @@ IMAGENET_STD = (0.229, 0.224, 0.225)
 FEATURE_DIM = 512
 
 
-class ImageObserver(nn.Module):
-    """Image (+ state) -> vector (B, S + 512) or grid tokens (B, 1 + 9, 512)."""
+def _pooling(config: PolicyConfig, channels: int) -> nn.Module | None:
+    """Feature map -> 512 features; ``None`` where the plain global average already is (ResNet-18).
+    A trunk narrower than 512 channels is projected, so the heads see the paper's widths."""
+    if config.vision_pool == "spatial_softmax":
+        return nn.Sequential(SpatialSoftmax(channels, config.spatial_keypoints),
+                             nn.Linear(2 * config.spatial_keypoints, FEATURE_DIM))
+    if channels != FEATURE_DIM:
+        return nn.Sequential(nn.AdaptiveAvgPool2d(1), nn.Flatten(), nn.Linear(channels, FEATURE_DIM))
+    return None
 
-    def __init__(self, spec: PolicySpec, config: PolicyConfig, grid: bool = False):
+
+class ImageObserver(nn.Module):
+    """Image (+ state) -> vector (B, S + 512) or grid tokens (B, 1 + 9, 512).
+
+    ``pooled=False`` builds no pooling (a subclass that uses the feature map itself, as ACT's does)."""
+
+    def __init__(self, spec: PolicySpec, config: PolicyConfig, grid: bool = False, pooled: bool = True):
         super().__init__()
         if spec.image_shape is None:
             raise ValueError("the image observer needs spec.image_shape")
@@ -42,16 +55,9 @@ class ImageObserver(nn.Module):
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
         if grid and config.vision_pool != "avg":
             raise UsageError("the grid variants pool the feature map into 3x3 tokens: use vision_pool=avg")
-        # A trunk narrower than 512 channels is projected, so the heads see the paper's widths.
         c = self.feature_channels
-        if config.vision_pool == "spatial_softmax":
-            self.pool: nn.Module | None = nn.Sequential(SpatialSoftmax(c, config.spatial_keypoints),
-                                                        nn.Linear(2 * config.spatial_keypoints, FEATURE_DIM))
-        else:
-            self.pool = None
+        self.pool = _pooling(config, c) if pooled and not grid else None
         self.project = nn.Conv2d(c, FEATURE_DIM, 1) if grid and c != FEATURE_DIM else None
-        if self.pool is None and not grid and c != FEATURE_DIM:
-            self.pool = nn.Sequential(nn.AdaptiveAvgPool2d(1), nn.Flatten(), nn.Linear(c, FEATURE_DIM))
         if grid:
             self.state_token = nn.Linear(spec.state_dim, FEATURE_DIM)
             self.out_shape: tuple[int, ...] = (10, FEATURE_DIM)
