@@ -19,6 +19,7 @@ def test_train_eval_leaderboard(workdir, pusht_store_path, capsys):
     assert len(run_dirs) == 1 and {"last.pt", "best.pt", "train_log.csv"} <= {p.name for p in run_dirs[0].iterdir()}
     log = pd.read_csv(run_dirs[0] / "train_log.csv")
     assert log["step"].tolist() == [2, 4] and log["eval_success"].notna().all()
+    assert log["eval_coverage"].between(0, 1).all()  # PushT's progress metric beside its success
 
     for _ in range(2):  # the run the flags name, evaluated twice: two rows
         assert main(["eval", *common(pusht_store_path), "--episodes", "2", "--envs", "2", "--vectorization", "sync"]) == 0

@@ -17,7 +17,8 @@ from vita_bench.training.log import TrainLog
 def fake_run(directory, losses, success):
     log = TrainLog(directory / "train_log.csv", 0)
     for step, (loss, ok) in enumerate(zip(losses, success), start=1):
-        log.write(10 * step, loss, 1e-4, 5.0, ok, {"fm": loss / 2, "ae": loss / 4})
+        log.write(10 * step, loss, 1e-4, 5.0, ok, {"fm": loss / 2, "ae": loss / 4},
+                  None if ok is None else {"stage": 4 * ok})
     log.close()
     return directory
 

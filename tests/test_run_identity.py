@@ -144,7 +144,7 @@ def test_periodic_evaluation_leaves_the_training_stream_alone(tmp_path, pusht_st
 
     def greedy_eval(runner):  # as a plugin that draws torch's global generator at inference
         torch.rand(1000)
-        return 0.5, 2
+        return trainer.PeriodicResult(0.5, 2, {"coverage": 0.25})
 
     evaluated = trainer.train(run.spec, run.config, run.store, tmp_path / "a", OPTIONS, periodic_eval=greedy_eval,
                               progress=False)

@@ -48,8 +48,9 @@ def test_resumed_log_is_cut_and_widened_by_a_new_term(tmp_path):
         log.write(step, 1.0, 1e-3, 10.0, None, {"a": 0.5})
     log.close()
     log = TrainLog(path, 2)  # resumed from a step-2 checkpoint: step 3 is redone
-    log.write(3, 0.9, 1e-3, 10.0, 0.5, {"a": 0.4, "b": 0.1})
+    log.write(3, 0.9, 1e-3, 10.0, 0.5, {"a": 0.4, "b": 0.1}, {"stage": 3.25})
     log.close()
     table = pd.read_csv(path)
-    assert table.step.tolist() == [1, 2, 3] and list(table.columns[-2:]) == ["loss_a", "loss_b"]
+    assert table.step.tolist() == [1, 2, 3] and list(table.columns[-3:]) == ["loss_a", "loss_b", "eval_stage"]
     assert table.loss_b.isna().tolist() == [True, True, False] and table.eval_success.tolist()[2] == 0.5
+    assert table.eval_stage.isna().tolist() == [True, True, False] and table.eval_stage.tolist()[2] == 3.25

@@ -34,7 +34,7 @@ from vita_bench.policies.registry import load_policy_class
 from vita_bench.policies.runner import camera_size
 from vita_bench.runspec import DemoSpec, EvalProtocol, RunSpec
 from vita_bench.training.checkpoint import Checkpoint
-from vita_bench.training.trainer import TrainOptions, TrainResult, train
+from vita_bench.training.trainer import PeriodicResult, TrainOptions, TrainResult, train
 
 Say = Callable[[str], None]
 CPU_IMAGE_BATCH_SIZE = 64
@@ -196,15 +196,15 @@ def run_dir(spec: RunSpec, runs_root: str | Path) -> Path:
 
 
 def periodic_evaluator(spec: RunSpec, options: TrainOptions, execution: Execution):
-    """The periodic evaluation a training run calls: (success rate, episodes) of a runner."""
+    """The periodic evaluation a training run calls on a runner."""
 
-    def evaluate_runner(runner) -> tuple[float, int]:
+    def evaluate_runner(runner) -> PeriodicResult:
         runner.eval()  # without EMA this is the training model itself (the trainer sets train() again)
         result = run_episodes(runner.predict_actions, spec.task, spec.obs_mode, options.eval_episodes,
                               options.eval_seed, num_envs=execution.envs, vectorization=execution.vectorization,
                               progress=False, batch_inference=execution.batch_inference,
                               image_size=runner.camera_size)
-        return result.success_rate, result.n
+        return PeriodicResult(result.success_rate, result.n, result.metric_means())
 
     return evaluate_runner
 

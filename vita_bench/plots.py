@@ -20,7 +20,7 @@ from matplotlib.figure import Figure
 
 from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write
-from vita_bench.training.log import TERM_PREFIX
+from vita_bench.training.log import EVAL_PREFIX, TERM_PREFIX
 
 FORMATS = ("png", "svg")
 
@@ -54,12 +54,14 @@ def _run_log(run: str | Path) -> tuple[str, pd.DataFrame]:
 
 
 def plot_curves(runs: list[str | Path], out: str | Path) -> list[Path]:
-    """Loss, loss terms and periodic success of ``runs`` over training steps -> ``out``.png/.svg."""
+    """Loss, loss terms, periodic success and progress metrics of ``runs`` over training steps -> ``out``.png/.svg."""
     if not runs:
         raise UsageError("plot curves needs at least one run directory")
     logs = [_run_log(run) for run in runs]
     terms = sorted({c for _, log in logs for c in log.columns if c.startswith(TERM_PREFIX)})
-    panels = ["loss", *terms] + (["eval_success"] if any(log["eval_success"].notna().any() for _, log in logs) else [])
+    evals = sorted({c for _, log in logs for c in log.columns if c.startswith(EVAL_PREFIX) and log[c].notna().any()},
+                   key=lambda c: c != "eval_success")
+    panels = ["loss", *terms, *evals]
     cols = min(3, len(panels))
     rows = -(-len(panels) // cols)
     fig = Figure(figsize=(4.2 * cols, 3.0 * rows), layout="constrained")
@@ -69,7 +71,8 @@ def plot_curves(runs: list[str | Path], out: str | Path) -> list[Path]:
             if column in log and log[column].notna().any():
                 data = log[["step", column]].dropna()
                 ax.plot(data["step"], data[column], marker="o" if len(data) < 20 else None, label=label)
-        ax.set_title("periodic success" if column == "eval_success" else column.removeprefix(TERM_PREFIX))
+        ax.set_title(f"periodic {column.removeprefix(EVAL_PREFIX)}" if column.startswith(EVAL_PREFIX)
+                     else column.removeprefix(TERM_PREFIX))
         ax.set_xlabel("step")
         if column == "eval_success":
             ax.set_ylim(-0.02, 1.02)

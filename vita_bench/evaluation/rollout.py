@@ -47,6 +47,10 @@ class RolloutResult:
     def success_rate(self) -> float:
         return float(np.mean(self.successes)) if self.successes else 0.0
 
+    def metric_means(self) -> dict[str, float]:
+        """Each extra metric's mean over the episodes of its per-episode maximum."""
+        return {name: float(np.mean(values)) for name, values in self.metrics.items() if values}
+
 
 def _index(obs, rows):
     if isinstance(obs, dict):

@@ -1,10 +1,12 @@
 """What a training run writes besides checkpoints: ``train_log.csv``, ``config.json``, TensorBoard events.
 
 ``train_log.csv`` has the columns ``step, loss, lr, steps_per_s, eval_success, world_size`` (the
-processes that trained the row's steps; the loss is the mean over all of them) and one
+processes that trained the row's steps; the loss is the mean over all of them), one
 ``loss_<term>`` column per named loss term of the policy (each the mean over the logging window,
-as ``loss`` is). The term columns are fixed by the first row; a term that appears later widens
-the file (rewritten atomically). A resumed run first cuts the rows past its checkpoint.
+as ``loss`` is) and, with periodic evaluations, one ``eval_<metric>`` column per progress metric
+of the task (the mean over the episodes of each episode's maximum: ``eval_stage``,
+``eval_coverage``). A column that first appears in a later row widens the file (rewritten
+atomically). A resumed run first cuts the rows past its checkpoint.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from vita_bench.runspec import RunSpec
 
 BASE_COLUMNS = ["step", "loss", "lr", "steps_per_s", "eval_success", "world_size"]
 TERM_PREFIX = "loss_"
+EVAL_PREFIX = "eval_"
 LOG_KINDS = ("csv", "tensorboard")
 
 
@@ -63,11 +66,13 @@ class TrainLog:
             self._tensorboard = SummaryWriter(str(tensorboard_dir), purge_step=start + 1 if start else None)
 
     def write(self, step: int, loss: float, lr: float, steps_per_s: float, eval_success: float | None,
-              terms: dict[str, float]) -> None:
+              terms: dict[str, float], eval_metrics: dict[str, float] | None = None) -> None:
+        eval_metrics = eval_metrics or {}
         row = {"step": str(step), "loss": f"{loss:.6f}", "lr": f"{lr:.3e}", "steps_per_s": f"{steps_per_s:.2f}",
                "eval_success": "" if eval_success is None else f"{eval_success:.4f}",
                "world_size": str(self.world_size),
-               **{TERM_PREFIX + k: f"{v:.6g}" for k, v in terms.items()}}
+               **{TERM_PREFIX + k: f"{v:.6g}" for k, v in terms.items()},
+               **{EVAL_PREFIX + k: f"{v:.4f}" for k, v in eval_metrics.items()}}
         if self.columns is None or not set(row) <= set(self.columns):
             self._widen([*(self.columns or BASE_COLUMNS), *(k for k in row if k not in (self.columns or BASE_COLUMNS))])
         if self._file is None:
@@ -81,6 +86,8 @@ class TrainLog:
                 self._tensorboard.add_scalar(f"loss/{k}", v, step)
             if eval_success is not None:
                 self._tensorboard.add_scalar("eval/success", eval_success, step)
+            for k, v in eval_metrics.items():
+                self._tensorboard.add_scalar(f"eval/{k}", v, step)
             self._tensorboard.flush()
 
     def _widen(self, columns: list[str]) -> None:

@@ -20,7 +20,7 @@ import dataclasses
 import random
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -40,8 +40,19 @@ from vita_bench.training.ema import EMA
 from vita_bench.training.log import TrainLog, write_config
 from vita_bench.training.schedule import make_optimizer, warmup_cosine
 
-PeriodicEval = Callable[[PolicyRunner], tuple[float, int]]
-"""A policy runner -> (success rate, episodes): the periodic evaluation the caller chose."""
+
+@dataclass(frozen=True)
+class PeriodicResult:
+    """One periodic evaluation: its success rate, its episodes and the task's progress metrics
+    (each the mean over the episodes of the episode's maximum, e.g. ``stage`` or ``coverage``)."""
+
+    success: float
+    episodes: int
+    metrics: dict[str, float] = field(default_factory=dict)
+
+
+PeriodicEval = Callable[[PolicyRunner], PeriodicResult]
+"""A policy runner -> its ``PeriodicResult``: the periodic evaluation the caller chose."""
 
 
 @dataclass
@@ -241,15 +252,15 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
             for k, v in terms.items():
                 window_terms.setdefault(k, []).append(float(v))
             done = step + 1
-            eval_success = None
+            evaluated = None
             evaluating = periodic is not None and done % options.eval_every == 0
             if evaluating and world.is_main:  # the other ranks wait at the next step's gradient all-reduce
                 devices = [device.index or 0] if device.type == "cuda" else []
                 with torch.random.fork_rng(devices=devices):
-                    eval_success, episodes = periodic_eval(eval_runner)
+                    evaluated = periodic_eval(eval_runner)
                 runner.train()
-                if best["best_success"] is None or eval_success > best["best_success"]:
-                    best = {"best_success": eval_success, "best_episodes": episodes, "best_step": done}
+                if best["best_success"] is None or evaluated.success > best["best_success"]:
+                    best = {"best_success": evaluated.success, "best_episodes": evaluated.episodes, "best_step": done}
                     checkpoint(done, eval_runner, best_path, _rng_state(device))
             if done % options.log_every == 0 or evaluating or done == spec.steps:
                 rate = len(window_loss) / max(time.perf_counter() - window_t, 1e-9)
@@ -257,10 +268,12 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
                 mean_loss, *term_means = world.mean([float(np.mean(window_loss)),
                                                      *(float(np.mean(v)) for v in window_terms.values())], device)
                 if train_log is not None:
-                    train_log.write(done, mean_loss, scheduler.get_last_lr()[0], rate, eval_success,
-                                    dict(zip(window_terms, term_means)))
+                    train_log.write(done, mean_loss, scheduler.get_last_lr()[0], rate,
+                                    evaluated.success if evaluated is not None else None,
+                                    dict(zip(window_terms, term_means)),
+                                    evaluated.metrics if evaluated is not None else None)
                 bar.set_postfix(loss=f"{mean_loss:.4f}", refresh=False,
-                                **({"eval": f"{eval_success:.0%}"} if eval_success is not None else {}))
+                                **({"eval": f"{evaluated.success:.0%}"} if evaluated is not None else {}))
                 window_t, window_loss, window_terms = time.perf_counter(), [], {}
             if done % options.checkpoint_every == 0 or done == spec.steps:
                 states = world.gather(_rng_state(device))
