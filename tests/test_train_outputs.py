@@ -41,6 +41,16 @@ def test_train_log_columns_config_json_and_tensorboard(workdir, pusht_store_path
     assert [e.step for e in events.Scalars("loss")] == [2]
 
 
+def test_missing_tensorboard_is_refused_before_demos_and_training(workdir, monkeypatch, capsys):
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec", lambda name, *a: None if name == "tensorboard" else real(name, *a))
+    args = ["train", "--policy", "vita", "--task", "PushT", "--obs", "state", "--steps", "2", "--demo-episodes", "2",
+            "--log", "tensorboard"]
+    assert main(args) == 2
+    assert "valid without it: --log csv" in one_error_line(capsys)
+    assert not (workdir / "data").exists() and not (workdir / "runs").exists()
+
+
 def test_resumed_log_is_cut_and_widened_by_a_new_term(tmp_path):
     path = tmp_path / "train_log.csv"
     log = TrainLog(path, 0)

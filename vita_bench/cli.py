@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import importlib.util
 import os
 import sys
 import textwrap
@@ -150,6 +151,9 @@ def _plan(args, device, choose_recipe: bool = True):
 def _train_options(args):
     from vita_bench.training.trainer import TrainOptions
 
+    if args.log == "tensorboard" and importlib.util.find_spec("tensorboard") is None:  # before demos and training
+        raise UsageError("--log tensorboard needs the tensorboard package (pip install 'vita-bench[tensorboard]'); "
+                         "valid without it: --log csv")
     return TrainOptions(eval_every=args.eval_every, eval_episodes=args.eval_episodes, eval_seed=args.eval_seed,
                         tensorboard=args.log == "tensorboard")
 
