@@ -1,9 +1,11 @@
 """`vita-bench bench` end to end on tiny sizes: every variant of Table 1 builds, runs and is measured."""
 
+import argparse
 import dataclasses
 
 import pandas as pd
 import pytest
+from cli_helpers import one_error_line
 from torch import nn
 
 from vita_bench.cli import main
@@ -95,3 +97,17 @@ def test_bench_takes_any_registered_policy_and_rows_per_precision(tmp_path, monk
     assert bf16.head_mib_read * 2**20 == pytest.approx(2 * weights)
     assert int8.head_mib_read < bf16.head_mib_read
     assert main(["bench", "--policies", "nope", "--device", "cpu"]) == 2
+
+
+def test_bench_preset_builds_the_cpu_recipe_at_the_tasks_cpu_camera(tmp_path, capsys):
+    out = tmp_path / "bench.csv"
+    assert main(["bench", "--task", "CloseBox", "--policies", "vita", "--preset", "cpu", "--calls", "2",
+                 "--train-steps", "1", "--batch-size", "2", "--device", "cpu", "--out", str(out)]) == 0
+    table = pd.read_csv(out)
+    # the grid variant refuses the recipe's spatial-softmax pooling: skipped with its reason, not fatal
+    assert table.variant.tolist() == ["VITA MLP"] and (table.preset == "cpu").all() and (table.image == "64x64").all()
+    assert "skipped VITA grid transformer" in capsys.readouterr().out
+    paper = bench.build_variant(bench.VARIANTS[0], bench.bench_spec(argparse.Namespace(task="CloseBox")), "cpu")
+    assert table.params_m.iloc[0] * 1e6 < sum(p.numel() for p in paper.parameters()) / 10  # the small recipe
+    assert main(["bench", "--task", "CloseBox", "--policies", "vita", "--preset", "nope", "--device", "cpu"]) == 2
+    assert "valid presets: paper, cpu" in one_error_line(capsys)

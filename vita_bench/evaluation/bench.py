@@ -15,6 +15,11 @@ memory is the limit) and ``roofline_x`` the measured head latency over it.
 
 On the CPU the batch-1 latencies and the bandwidth are measured with one intra-op thread (see
 :mod:`vita_bench.evaluation.efficiency`); training steps use :func:`vita_bench.threads.compute_threads`.
+
+``--preset NAME`` builds every variant from that preset of its policy's config instead of the
+paper's sizes (``cpu``: the CPU presets; with ``--task`` their image recipe's camera size too). A
+variant the preset cannot build (the grid variants take no spatial-softmax pooling) is skipped with
+its reason; the ``preset`` column says which sizes a row measured.
 """
 
 from __future__ import annotations
@@ -40,7 +45,7 @@ from vita_bench.evaluation.efficiency import (
 from vita_bench.fileio import atomic_write, check_writable
 from vita_bench.leaderboard.results import write_table
 from vita_bench.policies.base import PolicySpec
-from vita_bench.policies.config import build_config
+from vita_bench.policies.config import PAPER_PRESET, build_config, canonical_preset
 from vita_bench.policies.precision import DTYPES, check_precision, convert_policy
 from vita_bench.policies.registry import discover, load_policy_class
 from vita_bench.progress import progress_bar
@@ -70,6 +75,8 @@ VARIANTS = (
     Variant("FM transformer+cross-attn", "fm", (("variant", "cross"),), "grid", 29.06, 0.5102, 529.16),
     Variant("ACT", "act", (), "tokens"),
 )
+BENCH_TASK = "bench"
+"""The spec's task name when the sizes come from ``--image-size/--action-dim/--state-dim``."""
 LATENCY_SECONDS = 3.0
 """Time budget of one latency figure: keeps the default bench to a few minutes on a small CPU."""
 
@@ -95,6 +102,9 @@ def add_arguments(p) -> None:
                    help="comma-separated policy names: built-ins give their Table 1 variants, any other registered "
                         "policy (plugins too) is built with its default config (default all built-in variants)")
     p.add_argument("--device", default="auto", help="auto (CUDA, then MPS, then the CPU), cpu, cuda or mps")
+    p.add_argument("--preset", default=None,
+                   help="build each policy from this preset of its config, e.g. cpu (with --task: the CPU image "
+                        "recipe's camera size too); default: the paper's sizes")
     p.add_argument("--precision", type=precision_list, default=("fp32",),
                    help="fp32, bf16, int8 or a comma-separated list: one row per variant and precision (default fp32)")
     p.add_argument("--compile", action="store_true",
@@ -120,7 +130,7 @@ def bench_spec(args) -> PolicySpec:
         raise UsageError(f"bad bench sizes: --image-size {args.image_size}, --action-dim {args.action_dim}, "
                          f"--state-dim {args.state_dim}; each must be >= 1")
     crop = (round(h * 0.9333), round(w * 0.9625)) if (h, w) == (240, 320) else (round(0.875 * h), round(0.875 * w))
-    return PolicySpec("bench", "image", args.action_dim, args.state_dim, image_shape=(3, h, w), crop_shape=crop)
+    return PolicySpec(BENCH_TASK, "image", args.action_dim, args.state_dim, image_shape=(3, h, w), crop_shape=crop)
 
 
 def random_batch(spec: PolicySpec, batch_size: int, device: torch.device, with_actions: bool,
@@ -134,10 +144,16 @@ def random_batch(spec: PolicySpec, batch_size: int, device: torch.device, with_a
     return {k: v.to(device) for k, v in batch.items()}
 
 
-def build_variant(variant: Variant, spec: PolicySpec, device: torch.device):
+def build_variant(variant: Variant, spec: PolicySpec, device: torch.device, preset: str | None = None):
+    """The variant's policy from ``preset`` of its config; a task's spec takes the config's camera size."""
     policy_class = load_policy_class(variant.policy)
-    config = build_config(policy_class.config_class, None, dict(variant.overrides))
-    spec = dataclasses.replace(spec, horizon=policy_class.horizon, n_action_steps=policy_class.n_action_steps)
+    config = build_config(policy_class.config_class, preset, dict(variant.overrides))
+    if spec.task != BENCH_TASK:
+        from vita_bench.policies.runner import make_policy_spec
+
+        spec = make_policy_spec(spec.task, "image", policy_class, config)
+    else:
+        spec = dataclasses.replace(spec, horizon=policy_class.horizon, n_action_steps=policy_class.n_action_steps)
     return policy_class(config, spec).to(device)
 
 
@@ -149,16 +165,17 @@ def compiled_head(policy, device: torch.device):
 
 
 def measure_inference(variant: Variant, spec: PolicySpec, device: torch.device, precision: str, compiled: bool,
-                      calls: int) -> dict:
+                      calls: int, preset: str | None = None) -> dict:
     """One row's inference figures: parameters, latency, memory and the head's roofline."""
-    policy = convert_policy(build_variant(variant, spec, device), precision, device, allow_emulated=True)
+    policy = convert_policy(build_variant(variant, spec, device, preset), precision, device, allow_emulated=True)
     if compiled:
         compiled_head(policy, device)
     obs = random_batch(policy.spec, 1, device, with_actions=False, dtype=DTYPES[precision])
     eff = measure_efficiency(policy, obs, device, calls, warmup=3, max_seconds=LATENCY_SECONDS)
     bandwidth = copy_bandwidth(device)
     bound_ms = 1e3 * eff.head_bytes_read / bandwidth
-    return {"variant": variant.label, "policy": variant.policy, "precision": precision, "compiled": compiled,
+    return {"variant": variant.label, "policy": variant.policy, "preset": canonical_preset(preset) or PAPER_PRESET,
+            "image": "x".join(map(str, policy.spec.image_shape[1:])), "precision": precision, "compiled": compiled,
             "features": variant.features, "params_m": eff.params_total / 1e6, "head_params_m": eff.params_head / 1e6,
             "cond_params_m": count_parameters(policy.conditioning_modules()) / 1e6,
             "latency_threads": eff.latency_threads, "latency_ms": eff.latency_ms_median,
@@ -176,9 +193,9 @@ the feature values, and encoding a whole batch of 240x320 images takes a CPU min
 
 
 def measure_training(variant: Variant, spec: PolicySpec, device: torch.device, train_steps: int,
-                     batch_size: int) -> dict:
+                     batch_size: int, preset: str | None = None) -> dict:
     """Peak memory and time of an fp32 training step of the head (the encoder's output held fixed)."""
-    policy = build_variant(variant, spec, device).train()
+    policy = build_variant(variant, spec, device, preset).train()
     head_weights = resident_bytes(policy) - resident_bytes(policy.encoder_modules())
     batch = random_batch(policy.spec, batch_size, device, with_actions=True)
     with torch.no_grad():  # the encoder's output for a few observations, tiled to the batch
@@ -240,7 +257,7 @@ def add_ratios(table: pd.DataFrame) -> pd.DataFrame:
     return table
 
 
-def run_bench(args) -> pd.DataFrame:
+def run_bench(args, say=print) -> pd.DataFrame:
     from vita_bench.policies.runner import resolve_device
 
     device = resolve_device(args.device)
@@ -249,26 +266,40 @@ def run_bench(args) -> pd.DataFrame:
     spec = bench_spec(args)
     variants = selected_variants(args.policies)
     jobs = [(v, p, c) for v in variants for p in args.precision for c in ((False, True) if args.compile else (False,))]
-    rows = []
+    preset = canonical_preset(args.preset)
+    for variant in variants:  # a preset a policy does not have is refused before any measuring
+        build_config(load_policy_class(variant.policy).config_class, preset, dict(variant.overrides))
+    rows, skipped = [], {}
     with progress_bar(total=len(jobs), desc="bench", unit="row") as bar:
         for variant, precision, compiled in jobs:
             bar.set_postfix_str(f"{variant.label} {precision}{' compiled' if compiled else ''}")
+            bar.update()
+            if variant.label in skipped:
+                continue
             try:
-                row = measure_inference(variant, spec, device, precision, compiled, args.calls)
+                row = measure_inference(variant, spec, device, precision, compiled, args.calls, preset)
                 if precision == "fp32" and not compiled:
                     with compute_threads(device):
-                        row.update(measure_training(variant, spec, device, args.train_steps, args.batch_size))
-            except (UsageError, PluginError):
+                        row.update(measure_training(variant, spec, device, args.train_steps, args.batch_size, preset))
+            except UsageError as exc:
+                if preset is None:
+                    raise
+                skipped[variant.label] = str(exc)  # e.g. a grid variant under a spatial-softmax preset
+                continue
+            except PluginError:
                 raise
             except Exception as exc:  # a plugin can fail in any way while it is built or trained
                 raise PluginError(f"policy {variant.policy!r} raised in the bench ({variant.label}, {precision}): "
                                   f"{type(exc).__name__}: {exc}") from exc
             rows.append(row)
-            bar.update()
+    for label, reason in skipped.items():
+        say(f"skipped {label}: it cannot be built with --preset {preset} ({reason})")
+    if not rows:
+        raise UsageError(f"no variant in --policies {args.policies!r} can be built with --preset {preset}")
     table = add_ratios(pd.DataFrame(rows))
     table.insert(0, "device", device_name(device))
     # what the sizes came from: a task, or the --image-size/--action-dim/--state-dim given
-    table.insert(0, "task", spec.task if spec.task != "bench" else
+    table.insert(0, "task", spec.task if spec.task != BENCH_TASK else
                  f"image {spec.image_shape[1]}x{spec.image_shape[2]}, action {spec.action_dim}, state {spec.state_dim}")
     return table
 
@@ -299,7 +330,7 @@ def cmd_bench(args) -> int:
         if out:
             check_writable(out)
     table = run_bench(args)
-    cols = ["variant", "precision", "compiled", "params_m", "cond_params_m", "latency_ms", "head_latency_ms",
+    cols = ["variant", "preset", "image", "precision", "compiled", "params_m", "cond_params_m", "latency_ms", "head_latency_ms",
             "head_latency_p90_ms", "infer_mem_mib", "head_mib_read", "roofline_ms", "roofline_x", "train_mem_mib",
             "train_step_ms", "head_latency_x_vita", "infer_mem_x_vita"]
     print(table[[c for c in cols if c in table]].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
