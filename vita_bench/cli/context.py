@@ -1,0 +1,69 @@
+"""What commands build from their parsed flags: the execution, the planned run, training options,
+video requests, and the one-line result they print."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+from vita_bench.errors import UsageError
+
+
+def execution_from_args(args):
+    from vita_bench.pipeline import Execution
+    from vita_bench.policies.runner import resolve_device
+
+    return Execution(envs=args.envs, vectorization=args.vectorization, batch_inference=args.batch_inference,
+                     device=resolve_device(args.device), demo_workers=args.demo_workers, progress=not args.quiet)
+
+
+def plan_from_args(args, device, choose_recipe: bool = True):
+    """The run the flags name; image training without a preset on a CPU-only ``device`` takes the
+    CPU image recipe and says so (:func:`vita_bench.recipes.plan_for_device`), unless
+    ``choose_recipe`` is off (a torchrun rank: its launcher chose and passed ``--preset``)."""
+    from vita_bench import pipeline
+    from vita_bench.policies.config import parse_overrides
+    from vita_bench.recipes import plan_for_device
+
+    overrides = parse_overrides(args.set)
+
+    def plan(preset):
+        return pipeline.plan_run(args.task, args.policy, args.obs or "image", preset, overrides, args.seed,
+                                 args.steps, args.batch_size, args.demo_episodes, args.demo_seed, args.demos_path)
+
+    def trained(run) -> bool:
+        directory = Path(args.run_dir) if args.run_dir else pipeline.run_dir(run.spec, args.runs)
+        try:
+            return pipeline.complete_checkpoint(run, directory) is not None
+        except UsageError:  # --run-dir holds another run: this one is not trained there
+            return False
+
+    if not choose_recipe:
+        return plan(args.preset)
+    return plan_for_device(plan, args.preset, args.obs or "image", device, trained)
+
+
+def train_options_from_args(args):
+    from vita_bench.training.trainer import TrainOptions
+
+    if args.log == "tensorboard" and importlib.util.find_spec("tensorboard") is None:  # before demos and training
+        raise UsageError("--log tensorboard needs the tensorboard package (pip install 'vita-bench[tensorboard]'); "
+                         "valid without it: --log csv")
+    return TrainOptions(eval_every=args.eval_every, eval_episodes=args.eval_episodes, eval_seed=args.eval_seed,
+                        tensorboard=args.log == "tensorboard")
+
+
+def video_request_from_args(args):
+    """``--videos N --videos-of WHICH`` as a checked VideoRequest, or None without ``--videos``."""
+    if not args.videos:
+        return None
+    from vita_bench.evaluation.video import VideoRequest
+
+    return VideoRequest(args.videos, args.videos_of).validate()
+
+
+def print_row(row) -> None:
+    metric = f", mean {row.metric_name} {row.metric_mean:.3f}" if row.metric_name else ""
+    print(f"{row.task} / {row.policy} ({row.obs_mode} obs, run {row.run_id}, seed {row.seed}, "
+          f"{row.checkpoint_step} steps): success {row.success_rate:.0%} over {row.episodes} episodes "
+          f"(95% CI {row.success_ci_low:.0%}-{row.success_ci_high:.0%}){metric}")

@@ -1,0 +1,168 @@
+"""The parser's building blocks: argparse classes, flag types, defaults and the flag groups commands share."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import textwrap
+
+from vita_bench.argtypes import whole_number
+from vita_bench.errors import UsageError
+
+DEFAULT_DATA = "data"
+
+DEFAULT_RUNS = "runs"
+
+DEFAULT_RESULTS = "results/results.csv"
+
+DEFAULT_LEADERBOARD = "results/leaderboard.csv"
+
+DEFAULT_DEMO_WORKERS = min(8, os.cpu_count() or 1)
+
+DEFAULT_ENVS = min(25, os.cpu_count() or 1)
+
+
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Descriptions and epilogs as written; every option's help ends with its default.
+
+    A help text that already says its default in words (``default: the task's``) is left alone,
+    and so are switches (``store_true``), whose default is always off.
+    """
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if ("default" in text or not action.option_strings or action.required or action.default is argparse.SUPPRESS
+                or isinstance(action, (argparse._StoreTrueAction, argparse._VersionAction))):
+            return text
+        return f"{text} (default: {'none' if action.default is None else '%(default)s'})".strip()
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse that reports a bad command line in one line (and where to look), not the usage block.
+
+    ``epilog`` may be a function: it is called only when the help is shown (listing the policies
+    loads every plugin, which a normal command should not pay for).
+    """
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        if "\n" not in (kwargs.get("description") or "\n"):  # one-paragraph descriptions are wrapped here
+            kwargs["description"] = textwrap.fill(kwargs["description"], 96)
+        super().__init__(*args, **kwargs)
+
+    def format_help(self) -> str:
+        if callable(self.epilog):
+            self.epilog = self.epilog()
+        return super().format_help()
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+
+positive_int = whole_number(1)
+
+nonnegative_int = whole_number(0)
+
+seed_int = whole_number(0, 2**32 - 1)
+
+
+def task_name(text: str) -> str:
+    """``--task``: a registered task in any letter case, as its canonical name (an unknown name is
+    passed on, and refused with the valid ones where it is used)."""
+    from vita_bench.envs import get_task
+
+    try:
+        return get_task(text).name
+    except UsageError:
+        return text
+
+
+def task_names() -> str:
+    from vita_bench.envs import TASKS
+
+    return ", ".join(TASKS)
+
+
+def policy_epilog() -> str:
+    """The registered policies with their variants and presets (loads every plugin)."""
+    from vita_bench.policies.registry import discover
+
+    lines = ["policies (variants: --set variant=NAME; presets: --preset NAME):"]
+    for name, entry in discover().items():
+        if entry.error:
+            lines.append(f"  {name:<8} broken: {entry.error}")
+            continue
+        config = entry.policy_class.config_class
+        variants = ", ".join(getattr(config, "variants", ())) or "-"
+        presets = ", ".join(sorted(getattr(config, "presets", {}))) or "-"
+        lines.append(f"  {name:<8} variants: {variants}; presets: {presets}")
+    lines.append("`vita-bench policies --show NAME` lists a policy's config fields.")
+    return "\n".join(lines)
+
+
+def add_run_args(p, required: bool = True) -> None:
+    """The flags that name a run (its RunSpec), and how its demos are found or made."""
+    p.add_argument("--policy", required=required,
+                   help="a registered policy (listed below and by `vita-bench policies`)")
+    p.add_argument("--task", required=required, type=task_name, metavar="TASK",
+                   help=f"one of {task_names()} (any letter case)")
+    p.add_argument("--obs", choices=["image", "state"], default=None,
+                   help="observation mode: image (+ proprio, the paper's setting; default: image) or state "
+                        "(proprio + environment state)")
+    p.add_argument("--seed", type=seed_int, default=42, help="training seed")
+    p.add_argument("--preset", default=None,
+                   help="named config preset of the policy: paper (the config's defaults) or e.g. cpu (the CPU "
+                        "recipe; with images, the task family's CPU image recipe). Default: paper, except "
+                        "that image training on a machine without CUDA picks cpu and says why")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE",
+                   help="override a field of the policy's config, repeatable, e.g. variant=grid "
+                        "(default: none; fields: `vita-bench policies --show POLICY`)")
+    p.add_argument("--steps", type=positive_int, default=None,
+                   help="total training budget in steps, part of the run's identity (default: the task's, "
+                        "see `vita-bench tasks`; the CPU image recipe has its own)")
+    p.add_argument("--batch-size", type=positive_int, default=None,
+                   help="training batch size (default: 128; 64 under the CPU image recipe)")
+    p.add_argument("--demo-episodes", type=positive_int, default=None,
+                   help="scripted demos the run trains on (default: the paper's count)")
+    p.add_argument("--demo-seed", type=seed_int, default=0, help="seed of the first demo attempt")
+    p.add_argument("--demos-path", default=None,
+                   help="train on this episode store (default: none, scripted demos under --data)")
+    p.add_argument("--data", default=DEFAULT_DATA, help="root of the demo stores")
+    p.add_argument("--runs", default=DEFAULT_RUNS, help="root of run directories")
+    p.add_argument("--run-dir", default=None, help="run directory (default: RUNS/TASK/<run name and id>)")
+
+
+def add_rollout_args(p) -> None:
+    """How evaluation episodes are seeded and run (eval, train's periodic evaluation, rl)."""
+    p.add_argument("--eval-seed", type=seed_int, default=100_000,
+                   help="seed of evaluation episode 0; episode k runs seed + k")
+    p.add_argument("--envs", type=positive_int, default=DEFAULT_ENVS,
+                   help="parallel evaluation environments (default here: %(default)s, the CPUs, at most 25)")
+    p.add_argument("--vectorization", choices=["async", "sync"], default="async",
+                   help="worker processes (async) or one process (sync)")
+
+
+def add_execution_args(p) -> None:
+    """How the work runs: never part of an identity."""
+    p.add_argument("--device", default="auto", help="auto (CUDA, then MPS, then the CPU), cpu, cuda or mps")
+    p.add_argument("--demo-workers", type=positive_int, default=DEFAULT_DEMO_WORKERS,
+                   help="processes that generate missing demos (default here: %(default)s, the CPUs, at most 8)")
+    p.add_argument("--eval-episodes", type=positive_int, default=50, help="episodes per periodic evaluation")
+    add_rollout_args(p)
+    p.add_argument("--batch-inference", action="store_true",
+                   help="batch the episodes that need a chunk at the same step (faster on a GPU; results then "
+                        "depend on --envs in the last bits)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--log", choices=["csv", "tensorboard"], default="csv",
+                   help="training logs: train_log.csv (default), or that plus TensorBoard events in RUN_DIR/tensorboard")
+
+
+def add_video_args(p, what: str) -> None:
+    from vita_bench.evaluation.video import VIDEO_SELECTIONS
+
+    p.add_argument("--videos", type=positive_int, default=None, metavar="N",
+                   help=f"write mp4 videos of N {what} episodes (the task's cameras at viewing size; "
+                        "seed, outcome and length in the file name, seed and step drawn on each frame)")
+    p.add_argument("--videos-of", choices=VIDEO_SELECTIONS, default="first",
+                   help="which episodes --videos shows: the first, or the first failures or successes "
+                        "by episode index (default first)")

@@ -1,0 +1,57 @@
+"""``vita-bench leaderboard`` and ``vita-bench plot``: tables and figures from results and runs."""
+
+from __future__ import annotations
+
+from vita_bench.cli.options import DEFAULT_LEADERBOARD, DEFAULT_RESULTS, Parser
+
+
+def cmd_leaderboard(args) -> int:
+    from vita_bench.leaderboard.aggregate import compact, leaderboard
+    from vita_bench.leaderboard.results import read_results, write_table
+
+    table = leaderboard(read_results(args.results))
+    out = args.out or DEFAULT_LEADERBOARD.replace(".csv", f".{args.format}")
+    write_table(table if args.format == "csv" else compact(table), out, args.format)
+    if not table.empty:
+        print(compact(table).to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    print(f"wrote {len(table)} rows to {out}")
+    return 0
+
+
+def cmd_plot_curves(args) -> int:
+    from vita_bench.plots import plot_curves
+
+    paths = plot_curves(args.runs, args.out)
+    print(f"wrote {' and '.join(map(str, paths))}")
+    return 0
+
+
+def cmd_plot_leaderboard(args) -> int:
+    from vita_bench.leaderboard.aggregate import leaderboard
+    from vita_bench.leaderboard.results import read_results
+    from vita_bench.plots import plot_leaderboard
+
+    paths = plot_leaderboard(leaderboard(read_results(args.results)), args.out)
+    print(f"wrote {' and '.join(map(str, paths))}")
+    return 0
+
+
+def register(sub) -> None:
+    """The ``leaderboard`` and ``plot`` commands."""
+    p = sub.add_parser("leaderboard", help="results store -> leaderboard table",
+                       description="Average the results store's rows over seeds into a leaderboard.")
+    p.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default {DEFAULT_RESULTS})")
+    p.add_argument("--format", choices=["csv", "md", "tex"], default="csv",
+                   help="csv (every column), md or tex (the compact table papers and READMEs show)")
+    p.add_argument("--out", default=None, help="output file (default: results/leaderboard.<format>)")
+    p.set_defaults(func=cmd_leaderboard)
+    p = sub.add_parser("plot", help="figures (PNG and SVG): training curves, leaderboard success")
+    plots = p.add_subparsers(dest="plot", required=True, metavar="FIGURE", parser_class=Parser)
+    q = plots.add_parser("curves", help="loss, loss terms and periodic success over steps, runs overlaid")
+    q.add_argument("runs", nargs="+", metavar="RUN", help="run directories (or their train_log.csv)")
+    q.add_argument("--out", default="plots/curves", help="output path without extension (default plots/curves)")
+    q.set_defaults(func=cmd_plot_curves)
+    q = plots.add_parser("leaderboard", help="success with 95%% intervals per task and configuration")
+    q.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default {DEFAULT_RESULTS})")
+    q.add_argument("--out", default="plots/leaderboard", help="output path without extension (default plots/leaderboard)")
+    q.set_defaults(func=cmd_plot_leaderboard)
