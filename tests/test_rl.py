@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import gymnasium as gym
+import numpy as np
 import pandas as pd
 import pytest
 from cli_helpers import one_error_line
 
 from vita_bench.cli import main
+from vita_bench.envs.dense_rewards import SuccessHold
+from vita_bench.errors import UsageError
 from vita_bench.rl.hyperparams import resolve
 from vita_bench.rl.train import plan_rl
 from vita_bench.training.checkpoint import Checkpoint
@@ -43,6 +47,32 @@ def test_hyperparameters_come_from_the_yaml_and_set_changes_the_run():
     changed = plan_rl("PushT", "sac", "state", 0, {"gamma": "0.98"})
     assert changed.spec.run_id != base.spec.run_id and changed.spec.rl.hyperparameters != base.spec.rl.hyperparameters
     assert resolve("ppo", "CloseBox").reward == "dense" and resolve("ppo", "PushT").reward == "env"
+    assert all(resolve(algo, task).hold_success for algo in ("ppo", "sac") for task in ("PushT", "Can", "CloseBox"))
+    assert plan_rl("PushT", "sac", "state", 0, {"hold_success": "false"}).spec.run_id != base.spec.run_id
+
+
+class SucceedsAtStep3(gym.Env):
+    """Pays 0.5 a step and ends in success at its third step."""
+
+    observation_space = gym.spaces.Box(-1, 1, (1,))
+    action_space = gym.spaces.Box(-1, 1, (1,))
+
+    def reset(self, *, seed=None, options=None):
+        self.t = 0
+        return np.zeros(1, np.float32), {}
+
+    def step(self, action):
+        self.t += 1
+        return np.zeros(1, np.float32), 0.5, self.t == 3, False, {"is_success": self.t == 3}
+
+
+def test_success_hold_pays_the_success_steps_reward_over_one_minus_gamma():
+    env = SuccessHold(SucceedsAtStep3(), gamma=0.99)
+    env.reset()
+    rewards = [env.step(np.zeros(1))[1] for _ in range(3)]
+    assert rewards[:2] == [0.5, 0.5] and rewards[2] == pytest.approx(50.0)
+    with pytest.raises(UsageError, match="gamma in"):
+        SuccessHold(SucceedsAtStep3(), gamma=1.0)
 
 
 @pytest.mark.parametrize("extra, message", [
@@ -50,6 +80,7 @@ def test_hyperparameters_come_from_the_yaml_and_set_changes_the_run():
     (["--set", "reward=shaped"], "valid values: env, dense"),
     (["--set", "policy_kwargs={features_extractor_class: x}"], "bad policy_kwargs"),
     (["--set", "n_timesteps=0"], "expected a number >= 1"),
+    (["--set", "hold_success=sometimes"], "expected true or false"),
 ])
 def test_bad_rl_input_is_one_line(workdir, capsys, extra, message):
     assert main(["rl", "--algo", "ppo", "--task", "PushT", *extra, *QUICK]) == 2

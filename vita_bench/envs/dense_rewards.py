@@ -14,6 +14,11 @@ What the environments return (``reward`` of ``step``):
   and placing terms, 1 on success);
 - CloseBox: lid-angle progress, ``clip(1 - lid_angle / 1.9, 0, 1)`` (1.9 rad is the widest start).
 
+Every task ends its episode at success. With a reward paid per step, that end forfeits the reward
+the agent would go on collecting, so hovering just short of success pays more than reaching it.
+``hold_success: true`` (:class:`SuccessHold`) pays the success step's reward ``r`` as
+``r / (1 - gamma)``, the discounted value of holding it forever.
+
 Success and evaluation never use these: the evaluator counts ``info["is_success"]``.
 """
 
@@ -37,6 +42,23 @@ class LidAngleReward(gym.Wrapper):
         obs, _, terminated, truncated, info = self.env.step(action)
         lid = float(obs["environment_state"][0])
         return obs, float(np.clip(1.0 - lid / CLOSEBOX_WIDEST_LID, 0.0, 1.0)), terminated, truncated, info
+
+
+class SuccessHold(gym.Wrapper):
+    """The step that succeeds (and so ends the episode) pays ``r / (1 - gamma)`` instead of ``r``:
+    what holding its reward for the rest of an endless episode is worth at discount ``gamma``."""
+
+    def __init__(self, env: gym.Env, gamma: float):
+        super().__init__(env)
+        if not 0.0 <= gamma < 1.0:
+            raise UsageError(f"hold_success needs a discount gamma in [0, 1), got {gamma}")
+        self.gamma = gamma
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        if terminated and info.get("is_success"):
+            reward = float(reward) / (1.0 - self.gamma)
+        return obs, reward, terminated, truncated, info
 
 
 def robosuite_shaped(env: gym.Env) -> gym.Env:

@@ -2,7 +2,8 @@
 
 The rl-baselines3-zoo convention: an entry holds ``n_envs``, ``n_timesteps``, ``policy_kwargs``
 and ``normalize`` (``true``, ``false`` or VecNormalize's keyword arguments), vita-bench's ``reward``
-(:mod:`vita_bench.envs.dense_rewards`) and ``residual_scale`` (``--residual-over`` runs only: the largest
+and ``hold_success`` (:mod:`vita_bench.envs.dense_rewards`; the success step pays its reward over
+``1 - gamma``, default false) and ``residual_scale`` (``--residual-over`` runs only: the largest
 correction as a fraction of the action half range, default 0.1) and ``checkpoint_every`` (a
 checkpoint every N steps, default 0: none; not part of the run's identity), and every other key is
 an argument of the SB3 algorithm.
@@ -25,7 +26,8 @@ from vita_bench.rl import RL_ALGOS
 from vita_bench.rl.sb3.modeling import ACTIVATION_MODULES, algorithm_class
 from vita_bench.runspec import short_hash
 
-META_KEYS = ("n_envs", "n_timesteps", "policy_kwargs", "normalize", "reward", "residual_scale", "checkpoint_every")
+META_KEYS = ("n_envs", "n_timesteps", "policy_kwargs", "normalize", "reward", "hold_success", "residual_scale",
+             "checkpoint_every")
 NOT_IDENTITY = ("checkpoint_every",)
 """Keys that change what is saved, not the weights: left out of the run's identity."""
 POLICY_KWARGS = ("net_arch", "activation_fn", "log_std_init", "ortho_init", "n_critics")
@@ -54,6 +56,11 @@ class Hyperparameters:
     @property
     def reward(self) -> str:
         return str(self.values.get("reward", "env"))
+
+    @property
+    def hold_success(self) -> bool:
+        """Whether the success step pays its reward over ``1 - gamma`` (:class:`~vita_bench.envs.dense_rewards.SuccessHold`)."""
+        return bool(self.values.get("hold_success", False))
 
     @property
     def normalize(self) -> dict[str, Any] | None:
@@ -129,6 +136,8 @@ def check(algo: str, task: str, values: dict[str, Any]) -> None:
     scale = values.get("residual_scale", 0.1)
     if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not 0 <= scale <= 2:
         raise UsageError(f"bad value {scale!r} for residual_scale: expected a number in [0, 2]")
+    if not isinstance(values.get("hold_success", False), bool):
+        raise UsageError(f"bad value {values['hold_success']!r} for hold_success: expected true or false")
     if values.get("reward", "env") not in REWARDS:
         raise UsageError(f"bad value {values['reward']!r} for reward; valid values: {', '.join(REWARDS)}")
     normalize = values.get("normalize", False)

@@ -28,7 +28,7 @@ import torch
 
 from vita_bench.datasets.observation import check_obs_mode
 from vita_bench.envs import get_task, make_env
-from vita_bench.envs.dense_rewards import shape_reward
+from vita_bench.envs.dense_rewards import SuccessHold, shape_reward
 from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write
 from vita_bench.policies.config import canonical_overrides
@@ -131,17 +131,20 @@ def make_training_env(run: RLRun):
     from stable_baselines3.common.vec_env import VecNormalize
 
     spec, hp = run.spec, run.hyperparameters
-    if run.base is None:
-        def make():
-            return make_sb3_env(spec.task, spec.obs_mode, reward=hp.reward)
-    else:
-        def make():
+    gamma = hp.values.get("gamma", _default(spec.rl.algo, "gamma"))
+
+    def make():
+        if run.base is None:
+            env = make_sb3_env(spec.task, spec.obs_mode, reward=hp.reward)
+        else:
             raw = shape_reward(make_env(spec.task, render_pixels=False), spec.task, hp.reward)
-            return ResidualEnv(raw, run.base.residual_base(), run.config.residual_scale)
+            env = ResidualEnv(raw, run.base.residual_base(), run.config.residual_scale)
+        return SuccessHold(env, gamma) if hp.hold_success else env
+
     venv = make_vec_env(make, n_envs=hp.n_envs, seed=spec.seed, monitor_kwargs={"info_keywords": ("is_success",)})
     if hp.normalize is None:
         return venv
-    kwargs = {"gamma": hp.values.get("gamma", _default(spec.rl.algo, "gamma")), **hp.normalize}
+    kwargs = {"gamma": gamma, **hp.normalize}
     if spec.obs_mode == "image":
         kwargs.setdefault("norm_obs_keys", ["agent_pos"])  # images are scaled by the policy itself
     return VecNormalize(venv, **kwargs)

@@ -6,6 +6,7 @@ PushT: &ppo_default
   n_timesteps: 1000000
   normalize: true            # VecNormalize on observations and rewards (observation statistics are kept)
   reward: env                # PushT's own reward is dense: coverage / 0.95, clipped to [0, 1]
+  hold_success: true         # every task ends at success: the success step pays reward / (1 - gamma)
   policy_kwargs:
     net_arch: [256, 256]
     activation_fn: tanh

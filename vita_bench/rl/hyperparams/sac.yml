@@ -8,6 +8,7 @@ PushT: &sac_default
     norm_obs: true
     norm_reward: false
   reward: env                # PushT's own reward is dense: coverage / 0.95, clipped to [0, 1]
+  hold_success: true         # every task ends at success: the success step pays reward / (1 - gamma)
   policy_kwargs:
     net_arch: [256, 256]
   learning_rate: 3.0e-4
