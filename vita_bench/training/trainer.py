@@ -272,8 +272,9 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
                                     evaluated.success if evaluated is not None else None,
                                     dict(zip(window_terms, term_means)),
                                     evaluated.metrics if evaluated is not None else None)
-                bar.set_postfix(loss=f"{mean_loss:.4f}", refresh=False,
-                                **({"eval": f"{evaluated.success:.0%}"} if evaluated is not None else {}))
+                shown = {} if evaluated is None else {"eval": f"{evaluated.success:.0%}",
+                                                      **{k: f"{v:.2f}" for k, v in evaluated.metrics.items()}}
+                bar.set_postfix(loss=f"{mean_loss:.4f}", refresh=False, **shown)
                 window_t, window_loss, window_terms = time.perf_counter(), [], {}
             if done % options.checkpoint_every == 0 or done == spec.steps:
                 states = world.gather(_rng_state(device))
