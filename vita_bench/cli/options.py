@@ -60,9 +60,7 @@ class Parser(argparse.ArgumentParser):
 
 
 positive_int = whole_number(1)
-
 nonnegative_int = whole_number(0)
-
 seed_int = whole_number(0, 2**32 - 1)
 
 

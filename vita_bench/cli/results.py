@@ -47,7 +47,7 @@ def register(sub) -> None:
     p.set_defaults(func=cmd_leaderboard)
     p = sub.add_parser("plot", help="figures (PNG and SVG): training curves, leaderboard success")
     plots = p.add_subparsers(dest="plot", required=True, metavar="FIGURE", parser_class=Parser)
-    q = plots.add_parser("curves", help="loss, loss terms and periodic success over steps, runs overlaid")
+    q = plots.add_parser("curves", help="loss, loss terms, periodic success and progress over steps, runs overlaid")
     q.add_argument("runs", nargs="+", metavar="RUN", help="run directories (or their train_log.csv)")
     q.add_argument("--out", default="plots/curves", help="output path without extension (default plots/curves)")
     q.set_defaults(func=cmd_plot_curves)
