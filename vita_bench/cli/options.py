@@ -10,15 +10,10 @@ from vita_bench.argtypes import whole_number
 from vita_bench.errors import UsageError
 
 DEFAULT_DATA = "data"
-
 DEFAULT_RUNS = "runs"
-
 DEFAULT_RESULTS = "results/results.csv"
-
 DEFAULT_LEADERBOARD = "results/leaderboard.csv"
-
 DEFAULT_DEMO_WORKERS = min(8, os.cpu_count() or 1)
-
 DEFAULT_ENVS = min(25, os.cpu_count() or 1)
 
 
