@@ -257,6 +257,22 @@ def add_ratios(table: pd.DataFrame) -> pd.DataFrame:
     return table
 
 
+def measure_row(args, variant: Variant, spec: PolicySpec, device: torch.device, precision: str, compiled: bool,
+                preset: str | None) -> dict:
+    """One row: inference figures, and in fp32 without compilation the training step's too."""
+    try:
+        row = measure_inference(variant, spec, device, precision, compiled, args.calls, preset)
+        if precision == "fp32" and not compiled:
+            with compute_threads(device):
+                row.update(measure_training(variant, spec, device, args.train_steps, args.batch_size, preset))
+        return row
+    except (UsageError, PluginError):
+        raise
+    except Exception as exc:  # a plugin can fail in any way while it is built or trained
+        raise PluginError(f"policy {variant.policy!r} raised in the bench ({variant.label}, {precision}): "
+                          f"{type(exc).__name__}: {exc}") from exc
+
+
 def run_bench(args, say=print) -> pd.DataFrame:
     from vita_bench.policies.runner import resolve_device
 
@@ -273,25 +289,14 @@ def run_bench(args, say=print) -> pd.DataFrame:
     with progress_bar(total=len(jobs), desc="bench", unit="row") as bar:
         for variant, precision, compiled in jobs:
             bar.set_postfix_str(f"{variant.label} {precision}{' compiled' if compiled else ''}")
+            if variant.label not in skipped:
+                try:
+                    rows.append(measure_row(args, variant, spec, device, precision, compiled, preset))
+                except UsageError as exc:
+                    if preset is None:
+                        raise
+                    skipped[variant.label] = str(exc)  # e.g. a grid variant under a spatial-softmax preset
             bar.update()
-            if variant.label in skipped:
-                continue
-            try:
-                row = measure_inference(variant, spec, device, precision, compiled, args.calls, preset)
-                if precision == "fp32" and not compiled:
-                    with compute_threads(device):
-                        row.update(measure_training(variant, spec, device, args.train_steps, args.batch_size, preset))
-            except UsageError as exc:
-                if preset is None:
-                    raise
-                skipped[variant.label] = str(exc)  # e.g. a grid variant under a spatial-softmax preset
-                continue
-            except PluginError:
-                raise
-            except Exception as exc:  # a plugin can fail in any way while it is built or trained
-                raise PluginError(f"policy {variant.policy!r} raised in the bench ({variant.label}, {precision}): "
-                                  f"{type(exc).__name__}: {exc}") from exc
-            rows.append(row)
     for label, reason in skipped.items():
         say(f"skipped {label}: it cannot be built with --preset {preset} ({reason})")
     if not rows:
