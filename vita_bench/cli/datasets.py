@@ -7,7 +7,6 @@ from pathlib import Path
 from vita_bench.cli.options import DEFAULT_DATA, task_name
 
 IMPORT_FORMATS = ("robomimic", "lerobot")
-
 FORMAT_HELP = "robomimic: an HDF5 file (data/demo_k/...); lerobot: a LeRobotDataset v3.0 directory"
 
 
