@@ -60,7 +60,7 @@ def plot_curves(runs: list[str | Path], out: str | Path) -> list[Path]:
     logs = [_run_log(run) for run in runs]
     terms = sorted({c for _, log in logs for c in log.columns if c.startswith(TERM_PREFIX)})
     evals = sorted({c for _, log in logs for c in log.columns if c.startswith(EVAL_PREFIX) and log[c].notna().any()},
-                   key=lambda c: c != "eval_success")
+                   key=lambda c: (c != "eval_success", c))
     panels = ["loss", *terms, *evals]
     cols = min(3, len(panels))
     rows = -(-len(panels) // cols)
