@@ -5,11 +5,26 @@ from __future__ import annotations
 from vita_bench.cli.options import DEFAULT_LEADERBOARD, DEFAULT_RESULTS, Parser
 
 
+def success_threshold(text: str) -> float:
+    import argparse
+
+    from vita_bench.errors import UsageError
+    from vita_bench.leaderboard.time_to import parse_threshold
+
+    try:
+        return parse_threshold(text)
+    except UsageError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def cmd_leaderboard(args) -> int:
     from vita_bench.leaderboard.aggregate import compact, leaderboard
+    from vita_bench.leaderboard.paper import with_paper
     from vita_bench.leaderboard.results import read_results, write_table
 
-    table = leaderboard(read_results(args.results))
+    table = leaderboard(read_results(args.results), select=args.select, time_to=args.time_to, clock=args.clock)
+    if args.paper and not table.empty:
+        table = with_paper(table)
     out = args.out or DEFAULT_LEADERBOARD.replace(".csv", f".{args.format}")
     write_table(table if args.format == "csv" else compact(table), out, args.format)
     if not table.empty:
@@ -44,6 +59,14 @@ def register(sub) -> None:
     p.add_argument("--format", choices=["csv", "md", "tex"], default="csv",
                    help="csv (every column), md or tex (the compact table papers and READMEs show)")
     p.add_argument("--out", default=None, help="output file (default: results/leaderboard.<format>)")
+    p.add_argument("--select", choices=["last", "best"], default="last",
+                   help="each seed's success: last (the evaluated checkpoint, the suite's) or best (the best "
+                        "periodic evaluation during training, the paper's protocol)")
+    p.add_argument("--paper", action="store_true", help="add the VITA paper's success rate for the task and policy")
+    p.add_argument("--time-to", type=success_threshold, default=None, metavar="RATE",
+                   help="add the training minutes until a periodic evaluation first reached RATE (0.5 or 50%%)")
+    p.add_argument("--clock", choices=["cpu", "wall"], default="cpu",
+                   help="the minutes of --time-to: this process's CPU time (default) or wall clock")
     p.set_defaults(func=cmd_leaderboard)
     p = sub.add_parser("plot", help="figures (PNG and SVG): training curves, leaderboard success")
     plots = p.add_subparsers(dest="plot", required=True, metavar="FIGURE", parser_class=Parser)

@@ -3,6 +3,10 @@
 A leaderboard row is one configuration (``config_id``: every run-identity field but the seed)
 under one evaluation protocol (``protocol_id``) on one device; only seeds are averaged. A run
 evaluated more than once under the same protocol counts with its newest row.
+
+Which success a row shows is ``select``: ``last`` (the suite's: the evaluated checkpoint's episodes)
+or ``best`` (the paper's: each seed's best periodic evaluation during training, from the row's
+``best_success_*`` fields; runs trained without periodic evaluation have none and are left out).
 """
 
 from __future__ import annotations
@@ -11,13 +15,16 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from vita_bench.errors import UsageError
 from vita_bench.leaderboard.schema import PROTOCOL_COLUMNS, RUN_COLUMNS
+from vita_bench.leaderboard.time_to import column_name, run_minutes
 from vita_bench.stats import wilson_interval
 
 GROUP = ["config_id", "protocol_id", "device"]
 MEAN_STD = ["success_rate", "best_success_rate", "metric_mean", "latency_ms_median", "head_latency_ms_median",
             "peak_infer_mem_bytes"]
 BOOTSTRAP_RESAMPLES = 10_000
+SELECTIONS = ("last", "best")
 
 
 def seed_interval(rates: np.ndarray, successes: int, episodes: int) -> tuple[float, float]:
@@ -45,19 +52,48 @@ def _summarize(group: pd.DataFrame) -> pd.Series:
         out[f"{col}_std"] = values.std() if len(group) > 1 else np.nan
     out["params_total"] = group["params_total"].max()
     out["run_ids"] = " ".join(group["run_id"])
+    for col in [c for c in group.columns if c.startswith(TIME_TO_PREFIXES)]:
+        minutes = group[col].dropna()
+        out[f"{col}_mean"] = minutes.mean() if len(minutes) else np.nan
+        out[f"{col}_seeds"] = f"{len(minutes)}/{len(group)}"
     return pd.Series(out)
 
 
-def leaderboard(results: pd.DataFrame) -> pd.DataFrame:
-    """Mean and std over seeds per configuration, protocol and device, with a 95% interval."""
+TIME_TO_PREFIXES = ("cpu_min_to_", "wall_min_to_")
+
+
+def _best_as_success(frame: pd.DataFrame) -> pd.DataFrame:
+    """Rows whose success fields are their run's best periodic evaluation (one row per run)."""
+    frame = frame[pd.to_numeric(frame["best_success_rate"], errors="coerce").notna()]
+    frame = frame.drop_duplicates(["run_id", "device"], keep="last")
+    rate = pd.to_numeric(frame["best_success_rate"]).astype(float)
+    episodes = pd.to_numeric(frame["best_success_episodes"], errors="coerce").fillna(0).astype(int)
+    return frame.assign(success_rate=rate, successes=(rate * episodes).round().astype(int), episodes=episodes)
+
+
+def leaderboard(results: pd.DataFrame, select: str = "last", time_to: float | None = None,
+                clock: str = "cpu") -> pd.DataFrame:
+    """Mean and std over seeds per configuration, protocol and device, with a 95% interval.
+
+    ``select`` picks the success each seed contributes (module docstring); ``time_to`` (a rate)
+    adds the mean training minutes (``clock``: cpu or wall) to the first periodic evaluation at that
+    rate, over the seeds that reached it, and how many did (:mod:`vita_bench.leaderboard.time_to`).
+    """
+    if select not in SELECTIONS:
+        raise UsageError(f"bad selection {select!r}; valid: {', '.join(SELECTIONS)}")
     frame = results.sort_values("time").drop_duplicates(["run_id", "protocol_id", "device"], keep="last")
     frame = frame.fillna({c: "" for c in ("preset", "overrides", "demo_store", "metric_name")})
+    if select == "best":
+        frame = _best_as_success(frame)
+    if time_to is not None:
+        frame = frame.assign(**{column_name(time_to, clock): run_minutes(frame["checkpoint"], time_to, clock)})
     rows = [(*key, _summarize(group)) for key, group in frame.groupby(GROUP, sort=False, dropna=False)]
     table = pd.DataFrame([{**dict(zip(GROUP, key)), **series} for *key, series in rows])
     if table.empty:
         return table
     table = table.rename(columns={"episodes": "episodes_per_seed"})
-    first = ["task", "policy", "variant", "obs_mode", "preset", "overrides", "steps", "seeds",
+    table.insert(0, "select", select)
+    first = ["task", "policy", "variant", "obs_mode", "preset", "overrides", "steps", "seeds", "select",
              "success_rate_mean", "success_rate_std", "success_ci_low", "success_ci_high", "episodes_per_seed"]
     table = table[first + [c for c in table.columns if c not in first]]
     return table.sort_values(["task", "success_rate_mean"], ascending=[True, False]).reset_index(drop=True)
@@ -73,5 +109,10 @@ COMPACT = {
 
 
 def compact(table: pd.DataFrame) -> pd.DataFrame:
-    """The columns a paper or README table shows."""
-    return table[[c for c in COMPACT if c in table]].rename(columns=COMPACT)
+    """The columns a paper or README table shows (with the time-to-success and paper columns when present)."""
+    extra = {c: c.replace("_", " ").replace(" mean", "").replace("pct", "%")
+             for c in table.columns if c.startswith(TIME_TO_PREFIXES)}
+    extra.update({c: c.replace("_success_mean", "").replace("_success_std", " std")
+                  for c in ("paper_success_mean", "paper_success_std") if c in table})
+    names = {**COMPACT, "select": "select", **extra}
+    return table[[c for c in names if c in table]].rename(columns=names)

@@ -1,7 +1,9 @@
 """What a training run writes besides checkpoints: ``train_log.csv``, ``config.json``, TensorBoard events.
 
 ``train_log.csv`` has the columns ``step, loss, lr, steps_per_s, eval_success, world_size`` (the
-processes that trained the row's steps; the loss is the mean over all of them), one
+processes that trained the row's steps; the loss is the mean over all of them), ``train_wall_s`` and
+``train_cpu_s`` (the run's training time up to the row, wall clock and this process's CPU time, over
+every session of a resumed run and without the periodic evaluations: the cost of reaching the row), one
 ``loss_<term>`` column per named loss term of the policy (each the mean over the logging window,
 as ``loss`` is) and, with periodic evaluations, one ``eval_<metric>`` column per progress metric
 of the task (the mean over the episodes of each episode's maximum: ``eval_stage``,
@@ -21,7 +23,8 @@ from vita_bench.fileio import atomic_write
 from vita_bench.provenance import git_commit, package_versions
 from vita_bench.runspec import RunSpec
 
-BASE_COLUMNS = ["step", "loss", "lr", "steps_per_s", "eval_success", "world_size"]
+BASE_COLUMNS = ["step", "loss", "lr", "steps_per_s", "eval_success", "world_size", "train_wall_s", "train_cpu_s"]
+CLOCK_COLUMNS = ("train_wall_s", "train_cpu_s")
 TERM_PREFIX = "loss_"
 EVAL_PREFIX = "eval_"
 LOG_KINDS = ("csv", "tensorboard")
@@ -56,6 +59,8 @@ class TrainLog:
         if columns is not None and len(kept) < len(rows):  # a killed run's rows past its checkpoint are redone
             _rewrite(self.path, columns, kept)
         self.columns = columns
+        self.clock_offset = _clock_at(kept[-1]) if kept else (0.0, 0.0)
+        """(wall, CPU) training seconds the run had spent before ``start`` (0 for a new run)."""
         self._file = None
         self._tensorboard = None
         if tensorboard_dir is not None:
@@ -66,11 +71,14 @@ class TrainLog:
             self._tensorboard = SummaryWriter(str(tensorboard_dir), purge_step=start + 1 if start else None)
 
     def write(self, step: int, loss: float, lr: float, steps_per_s: float, eval_success: float | None,
-              terms: dict[str, float], eval_metrics: dict[str, float] | None = None) -> None:
+              terms: dict[str, float], eval_metrics: dict[str, float] | None = None,
+              clock: tuple[float, float] | None = None) -> None:
+        """One row; ``clock`` is the run's (wall, CPU) training seconds so far (see the module docstring)."""
         eval_metrics = eval_metrics or {}
         row = {"step": str(step), "loss": f"{loss:.6f}", "lr": f"{lr:.3e}", "steps_per_s": f"{steps_per_s:.2f}",
                "eval_success": "" if eval_success is None else f"{eval_success:.4f}",
                "world_size": str(self.world_size),
+               **{k: "" if clock is None else f"{v:.2f}" for k, v in zip(CLOCK_COLUMNS, clock or (0, 0))},
                **{TERM_PREFIX + k: f"{v:.6g}" for k, v in terms.items()},
                **{EVAL_PREFIX + k: f"{v:.4f}" for k, v in eval_metrics.items()}}
         if self.columns is None or not set(row) <= set(self.columns):
@@ -105,6 +113,17 @@ class TrainLog:
         if self._tensorboard is not None:
             self._tensorboard.close()
             self._tensorboard = None
+
+
+def _clock_at(row: dict[str, str]) -> tuple[float, float]:
+    """A row's (wall, CPU) training seconds; 0 where a log of an older vita-bench has none."""
+    values = []
+    for column in CLOCK_COLUMNS:
+        try:
+            values.append(float(row.get(column) or 0.0))
+        except ValueError:
+            values.append(0.0)
+    return values[0], values[1]
 
 
 def write_config(run_dir: str | Path, spec: RunSpec, config: dict[str, Any], options: dict[str, Any],

@@ -89,6 +89,25 @@ class TrainResult:
     seconds: float
 
 
+class TrainClock:
+    """The run's training time, wall clock and this process's CPU time, from ``offset`` (what a
+    resumed run had spent before): the periodic evaluations are measurement, so they are paused out."""
+
+    def __init__(self, offset: tuple[float, float] = (0.0, 0.0)):
+        self._start = (time.perf_counter() - offset[0], time.process_time() - offset[1])
+
+    def now(self) -> tuple[float, float]:
+        return time.perf_counter() - self._start[0], time.process_time() - self._start[1]
+
+    @contextlib.contextmanager
+    def paused(self):
+        before = self.now()
+        try:
+            yield
+        finally:
+            self._start = (time.perf_counter() - before[0], time.process_time() - before[1])
+
+
 def seed_everything(seed: int) -> None:
     random.seed(seed)
     np.random.seed(seed)
@@ -231,6 +250,7 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
                  if world.is_main else None)
     runner.train()
     t0 = time.perf_counter()
+    clock = TrainClock(train_log.clock_offset if train_log is not None else (0.0, 0.0))
     window_t, window_loss, window_terms = time.perf_counter(), [], {}
     bar = progress_bar(range(start, spec.steps), initial=start, total=spec.steps,
                        desc=f"train {spec.policy} {spec.task}", unit="step", disable=not progress)
@@ -256,7 +276,7 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
             evaluating = periodic is not None and done % options.eval_every == 0
             if evaluating and world.is_main:  # the other ranks wait at the next step's gradient all-reduce
                 devices = [device.index or 0] if device.type == "cuda" else []
-                with torch.random.fork_rng(devices=devices):
+                with torch.random.fork_rng(devices=devices), clock.paused():
                     evaluated = periodic_eval(eval_runner)
                 runner.train()
                 if best["best_success"] is None or evaluated.success > best["best_success"]:
@@ -271,7 +291,7 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
                     train_log.write(done, mean_loss, scheduler.get_last_lr()[0], rate,
                                     evaluated.success if evaluated is not None else None,
                                     dict(zip(window_terms, term_means)),
-                                    evaluated.metrics if evaluated is not None else None)
+                                    evaluated.metrics if evaluated is not None else None, clock.now())
                 shown = {} if evaluated is None else {"eval": f"{evaluated.success:.0%}",
                                                       **{k: f"{v:.2f}" for k, v in evaluated.metrics.items()}}
                 bar.set_postfix(loss=f"{mean_loss:.4f}", refresh=False, **shown)
