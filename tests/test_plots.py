@@ -14,11 +14,11 @@ from vita_bench.plots import plot_leaderboard
 from vita_bench.training.log import TrainLog
 
 
-def fake_run(directory, losses, success):
+def fake_run(directory, losses, success, clock=True):
     log = TrainLog(directory / "train_log.csv", 0)
     for step, (loss, ok) in enumerate(zip(losses, success), start=1):
         log.write(10 * step, loss, 1e-4, 5.0, ok, {"fm": loss / 2, "ae": loss / 4},
-                  None if ok is None else {"stage": 4 * ok})
+                  None if ok is None else {"stage": 4 * ok}, (30.0 * step, 45.0 * step) if clock else None)
     log.close()
     return directory
 
@@ -37,6 +37,18 @@ def test_plot_curves_overlays_runs(tmp_path, capsys):
     assert_figures(tmp_path / "fig" / "curves")
     assert main(["plot", "curves", str(tmp_path / "missing")]) == 2
     assert "has no train_log.csv" in one_error_line(capsys)
+
+
+def test_plot_curves_over_training_minutes(tmp_path, capsys):
+    runs = [fake_run(tmp_path / "a", [1.0, 0.6, 0.4], [None, 0.2, 0.5]),
+            fake_run(tmp_path / "b", [1.2, 0.9, 0.7], [0.0, 0.1, 0.3])]
+    assert main(["plot", "curves", *map(str, runs), "--x", "minutes", "--out", str(tmp_path / "m")]) == 0
+    assert_figures(tmp_path / "m")
+    svg = (tmp_path / "m.svg").read_text()
+    assert "training CPU minutes" in svg or "training" in svg
+    old = fake_run(tmp_path / "old", [1.0, 0.5], [None, 0.5], clock=False)
+    assert main(["plot", "curves", str(old), "--x", "wall-minutes", "--out", str(tmp_path / "o")]) == 2
+    assert "no train_wall_s column" in one_error_line(capsys)
 
 
 def results_rows(n):

@@ -53,11 +53,26 @@ def _run_log(run: str | Path) -> tuple[str, pd.DataFrame]:
     return label, pd.read_csv(log)
 
 
-def plot_curves(runs: list[str | Path], out: str | Path) -> list[Path]:
-    """Loss, loss terms, periodic success and progress metrics of ``runs`` over training steps -> ``out``.png/.svg."""
+X_AXES = {"steps": ("step", "step"), "minutes": ("train_cpu_s", "training CPU minutes"),
+          "wall-minutes": ("train_wall_s", "training wall minutes")}
+"""``plot curves --x``: the log column each x axis reads, and its label."""
+
+
+def plot_curves(runs: list[str | Path], out: str | Path, x: str = "steps") -> list[Path]:
+    """Loss, loss terms, periodic success and progress metrics of ``runs`` over training steps (or
+    ``x="minutes"``: CPU minutes of training, ``"wall-minutes"``: wall minutes) -> ``out``.png/.svg."""
     if not runs:
         raise UsageError("plot curves needs at least one run directory")
+    if x not in X_AXES:
+        raise UsageError(f"bad x axis {x!r}; valid: {', '.join(X_AXES)}")
+    x_column, x_label = X_AXES[x]
     logs = [_run_log(run) for run in runs]
+    for name, log in logs:
+        if x_column not in log or log[x_column].isna().all():
+            raise UsageError(f"{name}: its train_log.csv has no {x_column} column (it was written before vita-bench "
+                             "recorded the training clock); plot it with --x steps")
+    if x != "steps":
+        logs = [(name, log.assign(step=log[x_column] / 60.0)) for name, log in logs]
     terms = sorted({c for _, log in logs for c in log.columns if c.startswith(TERM_PREFIX)})
     evals = sorted({c for _, log in logs for c in log.columns if c.startswith(EVAL_PREFIX) and log[c].notna().any()},
                    key=lambda c: (c != "eval_success", c))
@@ -73,7 +88,7 @@ def plot_curves(runs: list[str | Path], out: str | Path) -> list[Path]:
                 ax.plot(data["step"], data[column], marker="o" if len(data) < 20 else None, label=label)
         ax.set_title(f"periodic {column.removeprefix(EVAL_PREFIX)}" if column.startswith(EVAL_PREFIX)
                      else column.removeprefix(TERM_PREFIX))
-        ax.set_xlabel("step")
+        ax.set_xlabel(x_label)
         if column == "eval_success":
             ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)

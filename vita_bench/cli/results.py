@@ -36,7 +36,7 @@ def cmd_leaderboard(args) -> int:
 def cmd_plot_curves(args) -> int:
     from vita_bench.plots import plot_curves
 
-    paths = plot_curves(args.runs, args.out)
+    paths = plot_curves(args.runs, args.out, x=args.x)
     print(f"wrote {' and '.join(map(str, paths))}")
     return 0
 
@@ -73,6 +73,8 @@ def register(sub) -> None:
     q = plots.add_parser("curves", help="loss, loss terms, periodic success and progress over steps, runs overlaid")
     q.add_argument("runs", nargs="+", metavar="RUN", help="run directories (or their train_log.csv)")
     q.add_argument("--out", default="plots/curves", help="output path without extension (default plots/curves)")
+    q.add_argument("--x", choices=["steps", "minutes", "wall-minutes"], default="steps",
+                   help="x axis: training steps, CPU minutes or wall minutes of training (periodic evaluations excluded)")
     q.set_defaults(func=cmd_plot_curves)
     q = plots.add_parser("leaderboard", help="success with 95%% intervals per task and configuration")
     q.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default {DEFAULT_RESULTS})")
