@@ -2,7 +2,8 @@
 
 A run is named like any other (:class:`~vita_bench.runspec.RunSpec` with an
 :class:`~vita_bench.runspec.RLSpec` instead of demos: algorithm, hyperparameters' hash, reward) and
-lives in ``runs/<task>/<run name>/``: SB3's ``model.zip`` and ``vecnormalize.pkl``, SB3's learning
+lives in ``runs/<task>/<run name>/``: SB3's ``model.zip`` and ``vecnormalize.pkl`` (its statistics also
+as ``vecnormalize.json``, which vita-bench reads), SB3's learning
 curve ``progress.csv``, and ``last.pt``, the model as a checkpoint of the ``sb3`` policy, which
 ``vita-bench eval`` and the leaderboard read like any other; with ``checkpoint_every: N`` also
 ``checkpoints/<steps>/`` every N steps (the same files; ``checkpoint.pt`` for ``eval --checkpoint``).
@@ -36,8 +37,9 @@ from vita_bench.progress import progress_bar
 from vita_bench.rl.hyperparams import Hyperparameters, resolve
 from vita_bench.rl.residual import BaseCheckpoint, ResidualEnv, load_base
 from vita_bench.rl.sb3.configuration import SB3Config
-from vita_bench.rl.sb3.importing import VECNORMALIZE_FILE, import_sb3_model
+from vita_bench.rl.sb3.importing import import_sb3_model
 from vita_bench.rl.sb3.modeling import algorithm_class
+from vita_bench.rl.sb3.vecnormalize import VECNORMALIZE_FILE, VECNORMALIZE_JSON, write_vecnormalize_json
 from vita_bench.runspec import RLSpec, RunSpec
 from vita_bench.training.checkpoint import Checkpoint
 from vita_bench.wrappers import make_sb3_env
@@ -197,8 +199,8 @@ def _periodic_checkpoints(every: int, save: Callable[[], Path]):
     from stable_baselines3.common.callbacks import ConvertCallback, EveryNTimesteps
 
     def on_event(_locals, _globals) -> bool:
-        # loading the saved model for the checkpoint reseeds Python's, NumPy's and torch's global
-        # generators (SB3's _setup_model); the training goes on from the states it had
+        # building the checkpoint's policy draws initial weights from torch's global generator;
+        # the training goes on from the states it had
         python_state, numpy_state = random.getstate(), np.random.get_state()
         with torch.random.fork_rng():
             save()
@@ -210,8 +212,8 @@ def _periodic_checkpoints(every: int, save: Callable[[], Path]):
 
 
 def save_checkpoint(run: RLRun, model, venv, directory: Path, name: str) -> Path:
-    """The model as SB3's files (``model.zip``, ``vecnormalize.pkl``) and as the checkpoint ``name``,
-    in ``directory``."""
+    """The model as SB3's files (``model.zip``, ``vecnormalize.pkl``, with ``vecnormalize.json``) and as the
+    checkpoint ``name``, in ``directory``."""
     directory.mkdir(parents=True, exist_ok=True)
     spec, hp = run.spec, run.hyperparameters
 
@@ -221,8 +223,9 @@ def save_checkpoint(run: RLRun, model, venv, directory: Path, name: str) -> Path
 
     model_path = atomic_write(directory / MODEL_FILE, save_model)
     statistics = None
-    if hp.normalize is not None:
-        statistics = atomic_write(directory / VECNORMALIZE_FILE, lambda tmp: venv.save(str(tmp)))
+    if hp.normalize is not None:  # SB3's pickle for SB3, the same statistics as JSON for reading them safely
+        atomic_write(directory / VECNORMALIZE_FILE, lambda tmp: venv.save(str(tmp)))
+        statistics = write_vecnormalize_json(venv, directory / VECNORMALIZE_JSON)
     residual = None if run.base is None else (
         run.base.checkpoint.build_runner(), run.base.description(), run.config.residual_scale)
     ckpt = import_sb3_model(model_path, spec.task, spec.rl.algo, spec.obs_mode, statistics, run=spec, residual=residual)

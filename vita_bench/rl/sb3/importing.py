@@ -4,6 +4,8 @@ The checkpoint holds the model's acting network and, as normalization statistics
 observation mean and standard deviation (identity without VecNormalize: the model saw raw
 observations) and the task's action bounds (SB3 acts in [-1, 1], :func:`vita_bench.wrappers.unit_actions`).
 Its run identity names the file: algorithm, the SHA-256 of model and statistics, task, obs mode.
+Neither file is unpickled: :mod:`~vita_bench.rl.sb3.safe_load` and :mod:`~vita_bench.rl.sb3.vecnormalize`
+read them without running code from them.
 """
 
 from __future__ import annotations
@@ -11,7 +13,6 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
-import pickle
 from pathlib import Path
 
 import numpy as np
@@ -23,17 +24,23 @@ from vita_bench.errors import UsageError
 from vita_bench.policies.config import canonical_overrides
 from vita_bench.policies.runner import PolicyRunner, make_policy_spec
 from vita_bench.rl.sb3.configuration import SB3Config
-from vita_bench.rl.sb3.modeling import ACTIVATION_MODULES, SB3Policy, algorithm_class, observation_space
+from vita_bench.rl.sb3.modeling import ACTIVATION_MODULES, SB3Policy, observation_space
+from vita_bench.rl.sb3.safe_load import read_sb3_model
+from vita_bench.rl.sb3.vecnormalize import (
+    EPSILON_DEFAULT,
+    VECNORMALIZE_FILE,
+    VECNORMALIZE_JSON,
+    VecNormalizeStats,
+    read_vecnormalize,
+)
 from vita_bench.runspec import RLSpec, RunSpec
 from vita_bench.training.checkpoint import Checkpoint
 
-VECNORMALIZE_FILE = "vecnormalize.pkl"
 ACTOR_KWARGS = ("net_arch", "activation_fn")
 """policy_kwargs that shape the acting network (carried into the config)."""
 TRAINING_KWARGS = ("log_std_init", "ortho_init", "n_critics", "share_features_extractor", "optimizer_class",
                    "optimizer_kwargs", "full_std", "use_expln", "clip_mean")
 """policy_kwargs that do not change the deterministic actor's weights or forward pass."""
-VN_EPSILON_DEFAULT = 1e-8
 
 
 def _sha256(paths: list[Path]) -> str:
@@ -44,27 +51,13 @@ def _sha256(paths: list[Path]) -> str:
 
 
 def load_model(path: Path, algo: str):
-    """The SB3 model in ``path`` (on the CPU); a file of another algorithm or format is refused in one line."""
-    if not path.is_file():
-        raise UsageError(f"SB3 model {path} does not exist")
-    try:  # schedules are pickled closures that may not load across versions; acting needs none of them
-        return algorithm_class(algo).load(path, device="cpu", custom_objects={
-            "learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0})
-    except Exception as exc:  # a zip of another algorithm or no zip at all: SB3 raises many kinds
-        raise UsageError(f"{path} is not a Stable-Baselines3 {algo} model ({type(exc).__name__}: "
-                         f"{str(exc).splitlines()[0] if str(exc) else ''}); give --set algo=ALGO of the model") from exc
+    """The SB3 model in ``path``, read without running code from it (:mod:`vita_bench.rl.sb3.safe_load`)."""
+    return read_sb3_model(path, algo)
 
 
-def load_vecnormalize(path: Path):
-    """SB3's pickled VecNormalize (its statistics; no environment is attached)."""
-    try:
-        with path.open("rb") as f:
-            vecnormalize = pickle.load(f)  # noqa: S301 - SB3's own format, a file the user names
-    except Exception as exc:
-        raise UsageError(f"{path} is not a readable VecNormalize file ({type(exc).__name__})") from exc
-    if not hasattr(vecnormalize, "obs_rms"):
-        raise UsageError(f"{path} is not an SB3 VecNormalize file (it has no obs_rms)")
-    return vecnormalize
+def load_vecnormalize(path: Path) -> VecNormalizeStats:
+    """A VecNormalize file's statistics, read without running code from it (:mod:`vita_bench.rl.sb3.vecnormalize`)."""
+    return read_vecnormalize(path)
 
 
 def _architecture(model, algo: str, path: Path) -> dict[str, str]:
@@ -119,7 +112,7 @@ def _stats(task: str, obs_mode: str, vecnormalize, path: Path) -> tuple[dict, fl
         if rms.mean.shape != (size,):
             raise UsageError(f"{path} holds statistics of {rms.mean.shape[0]} values; task {task!r} in {obs_mode} "
                              f"mode has {size}")
-        epsilon = getattr(vecnormalize, "epsilon", VN_EPSILON_DEFAULT)
+        epsilon = getattr(vecnormalize, "epsilon", EPSILON_DEFAULT)
         mean = np.asarray(rms.mean, dtype=np.float64)
         std = np.sqrt(np.asarray(rms.var, dtype=np.float64) + epsilon)
         clip = float(vecnormalize.clip_obs)
@@ -147,14 +140,18 @@ def task_action_bounds(task: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def find_vecnormalize(model_path: Path, named: str | Path | None) -> Path | None:
-    """The VecNormalize file named, else ``vecnormalize.pkl`` beside the model, else none."""
+    """The VecNormalize file named, else ``vecnormalize.json`` or else ``vecnormalize.pkl`` beside the model
+    (the plain file first: it needs no unpickling), else none."""
     if named is not None:
         named = Path(named)
         if not named.is_file():
             raise UsageError(f"VecNormalize file {named} does not exist")
         return named
-    beside = model_path.with_name(VECNORMALIZE_FILE)
-    return beside if beside.is_file() else None
+    for name in (VECNORMALIZE_JSON, VECNORMALIZE_FILE):
+        beside = model_path.with_name(name)
+        if beside.is_file():
+            return beside
+    return None
 
 
 def identity_stats(size: int) -> dict[str, list[float]]:
