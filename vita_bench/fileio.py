@@ -13,6 +13,7 @@ through here, so they all share one behaviour:
 - :func:`locked` holds an exclusive ``flock`` on ``.<name>.lock`` beside the target, so that
   read-modify-write sequences of several processes do not lose updates.
 - :func:`check_writable` refuses an unwritable target before long work starts.
+- :func:`check_apart` refuses an output that is, contains or is inside its input.
 - :func:`remove_stale_temps` deletes the temporary files a killed process left behind.
 
 POSIX only (``fcntl``), as the rest of vita-bench.
@@ -294,3 +295,17 @@ def check_writable(path: str | os.PathLike) -> Path:
     with contextlib.suppress(OSError):
         os.unlink(_new_temp(path))
     return path
+
+
+def check_apart(source: str | os.PathLike, out: str | os.PathLike) -> Path:
+    """Refuse, in one line, an output ``out`` that is, contains or is inside ``source`` (symlinks followed).
+
+    Writing such an output replaces or corrupts the input it is made from (an atomic directory write
+    renames the whole target aside), so a conversion checks it before reading anything.
+    """
+    src, dst = Path(os.path.realpath(source)), Path(os.path.realpath(out))
+    relation = "is" if dst == src else "is inside" if src in dst.parents else "contains" if dst in src.parents else None
+    if relation is not None:
+        raise UsageError(f"--out {out} {relation} the input {source}: writing it would destroy the input; "
+                         "give an output path outside it")
+    return Path(out)

@@ -11,10 +11,10 @@ FORMAT_HELP = "robomimic: an HDF5 file (data/demo_k/...); lerobot: a LeRobotData
 
 
 def cmd_import(args) -> int:
-    from vita_bench.fileio import check_writable
+    from vita_bench.fileio import check_apart, check_writable
 
     source = Path(args.file)
-    out = check_writable(args.out or Path(args.data) / args.task / f"{args.format}-{source.stem}.zarr")
+    out = check_writable(check_apart(source, args.out or Path(args.data) / args.task / f"{args.format}-{source.stem}.zarr"))
     if args.format == "robomimic":
         from vita_bench.datasets.robomimic_hdf5 import import_robomimic
 
@@ -33,7 +33,9 @@ def cmd_import(args) -> int:
 
 def cmd_export(args) -> int:
     from vita_bench.datasets.store import EpisodeStore
+    from vita_bench.fileio import check_apart
 
+    check_apart(args.store, args.out)  # before anything is read: the output must not replace the store
     store = EpisodeStore.load(args.store)
     if args.format == "robomimic":
         from vita_bench.datasets.robomimic_hdf5 import export_robomimic

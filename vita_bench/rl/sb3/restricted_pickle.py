@@ -19,8 +19,17 @@ NUMPY_DATA = frozenset({
 } | {(numeric, "_frombuffer") for numeric in ("numpy.core.numeric", "numpy._core.numeric")} | {
     ("numpy", "ndarray"), ("numpy", "dtype")})
 """numpy's pickle constructors of arrays (protocols 2-5), dtypes and scalars."""
-PLAIN = {("collections", "OrderedDict"): dict}
-"""Plain containers some pickles name, read as their builtin equivalent."""
+
+
+def _latin1_bytes(text: str, encoding: str = "latin1") -> bytes:
+    """Protocol 2 writes bytes as ``_codecs.encode(text, 'latin1')``; no other codec is looked up."""
+    if encoding not in ("latin1", "latin-1") or not isinstance(text, str):
+        raise pickle.UnpicklingError(f"_codecs.encode with {encoding!r} is not allowed")
+    return text.encode("latin1")
+
+
+PLAIN = {("collections", "OrderedDict"): dict, ("_codecs", "encode"): _latin1_bytes}
+"""Plain values some pickles build with a named callable, built here by a builtin equivalent."""
 
 
 class RefusedGlobal(pickle.UnpicklingError):
