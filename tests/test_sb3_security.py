@@ -342,3 +342,21 @@ def test_an_export_onto_its_own_store_is_refused_and_the_store_kept(workdir, pus
     assert tree_digest(workdir / "demos") == before
     assert main(["import", "lerobot", str(store), "--task", "PushT", "--out", str(store)]) == 2
     assert "is the input" in one_error_line(capsys) and tree_digest(workdir / "demos") == before
+
+
+def test_a_store_with_pickled_chunks_is_refused_and_runs_nothing(workdir, capsys, monkeypatch):
+    import numcodecs
+    import numcodecs.pickles
+    import zarr
+
+    monkeypatch.setattr(numcodecs.pickles, "ALLOW_UNSAFE_PICKLE_DECODE", True)  # vita-bench's own check refuses
+    marker = workdir / "PWNED_store"
+    root = zarr.open_group(str(workdir / "evil.zarr"), mode="w")
+    root.attrs["task"] = "PushT"
+    action = root.create_group("data").create_dataset("action", shape=(2, 2), dtype="f4", compressor=None,
+                                                      filters=[numcodecs.Pickle()])
+    action[:] = np.zeros((2, 2), np.float32)
+    root.create_group("meta").create_dataset("episode_ends", data=np.array([2]))
+    (workdir / "evil.zarr" / "data" / "action" / "0.0").write_bytes(pickle.dumps(System(touch(marker))))
+    assert main(["export", "lerobot", str(workdir / "evil.zarr"), "--out", str(workdir / "out")]) == 2
+    assert "stored as pickled float32 chunks" in one_error_line(capsys) and not marker.exists()

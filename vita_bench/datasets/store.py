@@ -210,7 +210,10 @@ def _read(path: Path, extra_cameras: bool = True) -> tuple[dict[str, np.ndarray]
         label = "meta/episode_ends" if name is None else f"data/{name}"
         try:
             arr = root["meta"]["episode_ends"] if name is None else root["data"][name]
+            _check_codecs(arr, where, label)
             value = np.asarray(arr[:])
+        except UsageError:
+            raise
         except Exception as exc:  # a corrupt chunk fails in the codec: RuntimeError, ValueError, ...
             raise UsageError(f"{where} is corrupt: {label} cannot be decoded ({type(exc).__name__}: "
                              f"{_one_line(exc)}); regenerate it with `vita-bench demos`") from exc
@@ -218,6 +221,14 @@ def _read(path: Path, extra_cameras: bool = True) -> tuple[dict[str, np.ndarray]
             return data, value, attrs
         data[name] = value
     raise AssertionError("unreachable")
+
+
+def _check_codecs(arr, where: str, label: str) -> None:
+    """Refuse an array whose decoding would unpickle chunk bytes: the metadata of a store names its codecs."""
+    codecs = [codec.codec_id for codec in (arr.filters or [])] + ([arr.compressor.codec_id] if arr.compressor else [])
+    if arr.dtype == object or "pickle" in codecs:
+        raise UsageError(f"{where} is refused: {label} is stored as {'pickled ' if 'pickle' in codecs else ''}"
+                         f"{arr.dtype} chunks, which reading could turn into running code; a store holds numeric arrays")
 
 
 def _check_finite(path: Path, data: dict[str, np.ndarray], ends: np.ndarray) -> None:
