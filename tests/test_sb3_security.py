@@ -277,6 +277,19 @@ def test_a_zip_whose_data_needs_unpickling_is_refused_and_runs_nothing(workdir, 
     spaced = rewrite_zip(genuine / "model.zip", workdir / "spaced.zip", lambda data: {**data, "observation_space": box})
     assert main(eval_args(spaced)) == 2
     assert "does not unpickle it" in one_error_line(capsys) and not marker.exists()
+    # ... or in its weights: policy.pth is read with weights_only=True
+    weights = workdir / "policy.pth"
+    torch.save({"weight": System(touch(marker))}, weights)
+    laced = _replace_member(genuine / "model.zip", workdir / "weights.zip", "policy.pth", weights.read_bytes())
+    assert main(eval_args(laced)) == 2
+    assert "is not a Stable-Baselines3 ppo model (UnpicklingError" in one_error_line(capsys) and not marker.exists()
+
+
+def _replace_member(source: Path, out: Path, member: str, content: bytes) -> Path:
+    with zipfile.ZipFile(source) as zin, zipfile.ZipFile(out, "w") as zout:
+        for name in zin.namelist():
+            zout.writestr(name, content if name == member else zin.read(name))
+    return out
 
 
 def test_payloads_in_values_evaluation_does_not_need_are_never_decoded(workdir, genuine, capsys):

@@ -66,7 +66,7 @@ class SB3File:
                 with torch.random.fork_rng(devices=[]):  # the initial weights are replaced: draw nothing globally
                     policy = policy_class(self.observation_space, self.action_space, lambda _: 0.0, **kwargs)
                 policy.load_state_dict(self.policy_state)
-            except (RuntimeError, TypeError, ValueError, KeyError) as exc:
+            except (RuntimeError, TypeError, ValueError, KeyError, AssertionError) as exc:  # SB3 asserts too
                 raise _not_a_model(self.path, self.algo, exc) from exc
             self._policy = policy
         return self._policy
@@ -143,9 +143,8 @@ def _policy_kwargs(entry, path: Path) -> dict:
             raise UsageError(f"{path}: activation {activation!r} cannot be read without running code from the file; "
                              f"supported: {', '.join(ACTIVATION_MODULES)}")
         kwargs["activation_fn"] = ACTIVATION_BY_REPR[activation]
-    if SERIALIZED in entry:  # other non-JSON values are only their str: refuse any acting needs
-        opaque = sorted(k for k, v in kwargs.items() if isinstance(v, str) and v.startswith("<") and
-                        k not in OPTIMIZER_KWARGS)
+    if SERIALIZED in entry:  # SB3 wrote other non-JSON values as their str: no policy_kwarg is a string
+        opaque = sorted(k for k, v in kwargs.items() if isinstance(v, str) and k not in OPTIMIZER_KWARGS)
         if opaque:
             raise UsageError(f"{path}: policy_kwargs {', '.join(opaque)} cannot be read without running code "
                              "from the file")
@@ -157,7 +156,7 @@ def _policy_kwargs(entry, path: Path) -> dict:
 
 def _space(entry, path: Path, what: str) -> spaces.Space:
     """A Box or Dict of Boxes rebuilt from the JSON SB3 writes beside the serialized space."""
-    kind = entry.get(":type:", "") if isinstance(entry, dict) else ""
+    kind = str(entry.get(":type:", "")) if isinstance(entry, dict) else ""
     try:
         if kind.endswith(".Box'>"):
             shape, dtype = tuple(int(n) for n in entry["_shape"]), np.dtype(entry["dtype"])
