@@ -11,6 +11,12 @@ at batch 2 and ``--paper-batch`` and extrapolated to its batch; those rows say s
 
     python benchmarks/train_step_speed.py                       # every family, both recipes
     python benchmarks/train_step_speed.py --families pusht --recipes cpu --threads 1,2
+    python benchmarks/train_step_speed.py --obs state --families pusht --recipes cpu \
+        --policies vita,fm,dp,act --threads 1,2 --precisions fp32 --compile off,on   # state rows
+
+With ``--obs state`` the store holds no frames and the policy trains on state observations.
+``--compile on`` wraps the policy's ``compute_loss`` in ``torch.compile`` (the first steps compile
+it; their seconds are printed as ``compile s`` and not counted in the step time).
 
 Run it with nothing else on the machine: the figures are wall-clock times.
 """
@@ -19,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import itertools
 import os
 import time
 
@@ -40,46 +47,52 @@ FAMILY_TASKS = {"pusht": "PushT", "av_aloha": "ThreadNeedle", "robomimic": "Squa
 EPISODES, EPISODE_STEPS = 8, 120
 
 
-def random_store(task: str, image_size: tuple[int, int]) -> EpisodeStore:
-    """Episodes of random numbers in the task's widths, with random uint8 frames."""
+def random_store(task: str, image_size: tuple[int, int] | None) -> EpisodeStore:
+    """Episodes of random numbers in the task's widths, with random uint8 frames (none for ``None``)."""
     t, rng = get_task(task), np.random.default_rng(0)
     episodes = [{
         "agent_pos": rng.standard_normal((EPISODE_STEPS, t.state_dim), dtype=np.float32),
         "environment_state": rng.standard_normal((EPISODE_STEPS, t.env_state_dim), dtype=np.float32),
         "action": rng.standard_normal((EPISODE_STEPS, t.action_dim), dtype=np.float32),
-        "img": rng.integers(0, 256, (EPISODE_STEPS, *image_size, 3), dtype=np.uint8),
+        **({} if image_size is None else {"img": rng.integers(0, 256, (EPISODE_STEPS, *image_size, 3), dtype=np.uint8)}),
     } for _ in range(EPISODES)]
     return EpisodeStore.from_episodes(episodes, attrs={"stats": identity_stats(task)})
 
 
 def time_steps(task: str, policy: str, recipe: str, threads: int, precision: str, steps: int,
-               batch: int | None) -> dict:
+               batch: int | None, obs: str = "image", compiled: bool = False) -> dict:
     """One row: ``steps`` timed optimizer steps at the run's batch, or (``batch`` given) at batch 2
     and ``batch``, extrapolated to the run's batch (:func:`vita_bench.recipes.extrapolate`)."""
-    run = plan_run(task, policy, "image", None if recipe == "paper" else recipe)
-    size = camera_size(task, run.config)
+    run = plan_run(task, policy, obs, None if recipe == "paper" else recipe)
+    size = camera_size(task, run.config) if obs == "image" else None
     store = random_store(task, size)
-    runner = build_runner(policy, task, "image", store.attrs["stats"], config=run.config)
-    sampler = WindowSampler(store, "image", runner.spec.horizon, runner.spec.n_action_steps)
+    runner = build_runner(policy, task, obs, store.attrs["stats"], config=run.config)
+    sampler = WindowSampler(store, obs, runner.spec.horizon, runner.spec.n_action_steps)
     optimizer = make_optimizer(runner.policy)
     autocast = (torch.autocast("cpu", dtype=torch.bfloat16) if precision == "bf16" else contextlib.nullcontext())
     torch.set_num_threads(threads)
     runner.train()
+    loss_of = torch.compile(runner.policy.compute_loss) if compiled else runner.policy.compute_loss
+    compile_s = 0.0
 
     def timed(rows: int) -> tuple[float, float]:
+        nonlocal compile_s
         data_s, step_s = [], []
-        for step in range(steps + 1):  # step 0 warms up (allocations, oneDNN kernels) and is not counted
+        warm = 3 if compiled else 1  # compiling takes the first steps (training and its recompiles)
+        for step in range(steps + warm):  # warm-up steps (allocations, oneDNN kernels, compiling) are not counted
             t0 = time.perf_counter()
             tensors = runner.training_batch(sampler.batch_at(step, rows, seed=0))
             t1 = time.perf_counter()
             with autocast:
-                loss, _ = runner.policy.compute_loss(tensors)
+                loss, _ = loss_of(tensors)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()
-            if step:
+            if step >= warm:
                 data_s.append(t1 - t0)
                 step_s.append(time.perf_counter() - t0)
+            elif compiled:
+                compile_s += time.perf_counter() - t0
         return float(np.mean(data_s)), float(np.mean(step_s))
 
     full = run.spec.batch_size
@@ -90,8 +103,10 @@ def time_steps(task: str, policy: str, recipe: str, threads: int, precision: str
         data_mean = extrapolate((2, d1), (batch, d2), full)
         step_mean = extrapolate((2, s1), (batch, s2), full)
     return {
-        "family": get_task(task).family, "task": task, "recipe": recipe, "image": "{}x{}".format(*size),
-        "encoder": run.config.vision_backbone, "batch": full,
+        "family": get_task(task).family, "task": task, "policy": policy, "obs": obs, "recipe": recipe,
+        "image": "{}x{}".format(*size) if size else "-", "encoder": run.config.vision_backbone if size else "state MLP",
+        "params": sum(p.numel() for p in runner.parameters()), "batch": full,
+        "compile": "on" if compiled else "off", "compile s": round(compile_s, 1),
         "timed at": f"2, {batch}" if batch else str(full), "threads": threads, "precision": precision,
         "data ms": round(data_mean * 1000, 1), "step ms": round(step_mean * 1000, 1),
         "steps/s": round(1.0 / step_mean, 3), "data share": f"{data_mean / step_mean:.1%}",
@@ -102,7 +117,9 @@ def time_steps(task: str, policy: str, recipe: str, threads: int, precision: str
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--families", default=",".join(FAMILY_TASKS), help="task families: " + ", ".join(FAMILY_TASKS))
-    p.add_argument("--policy", default="vita")
+    p.add_argument("--policies", default="vita", help="comma-separated policies")
+    p.add_argument("--obs", choices=["image", "state"], default="image")
+    p.add_argument("--compile", default="off", help="off, on or off,on: torch.compile of compute_loss")
     p.add_argument("--recipes", default="paper,cpu")
     p.add_argument("--threads", default="1,2")
     p.add_argument("--precisions", default="fp32,bf16")
@@ -110,15 +127,29 @@ def main() -> None:
     p.add_argument("--paper-batch", type=int, default=8, help="rows the paper recipe is timed at")
     args = p.parse_args()
     rows = []
-    for family in args.families.split(","):
-        for recipe in args.recipes.split(","):
-            for threads in (int(t) for t in args.threads.split(",")):
-                for precision in args.precisions.split(","):
-                    batch = args.paper_batch if recipe == "paper" else None
-                    steps = min(args.steps, 2) if recipe == "paper" else args.steps
-                    rows.append(time_steps(FAMILY_TASKS[family], args.policy, recipe, threads, precision, steps, batch))
-                    print(" ".join(f"{k}={v}" for k, v in rows[-1].items()), flush=True)
+    grid = itertools.product(args.families.split(","), args.policies.split(","), args.recipes.split(","),
+                             (int(t) for t in args.threads.split(",")), args.precisions.split(","),
+                             (c == "on" for c in args.compile.split(",")))
+    for family, policy, recipe, threads, precision, compiled in grid:
+        batch = args.paper_batch if recipe == "paper" and args.obs == "image" else None
+        steps = min(args.steps, 2) if batch else args.steps
+        rows.append(time_steps(FAMILY_TASKS[family], policy, recipe, threads, precision, steps, batch, args.obs, compiled))
+        print(" ".join(f"{k}={v}" for k, v in rows[-1].items()), flush=True)
     print(pd.DataFrame(rows).to_string(index=False))
+    print(f"CPU: {cpu_model()}, {os.cpu_count()} CPUs; torch {torch.__version__}")
+
+
+def cpu_model() -> str:
+    """The processor's model name (``/proc/cpuinfo``; the platform's name elsewhere)."""
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    import platform
+
+    return platform.processor() or "unknown"
 
 
 if __name__ == "__main__":

@@ -46,6 +46,16 @@ def test_expand_plans_every_cell_and_merges_equal_runs(pusht_store_path):
         expand(_spec(pusht_store_path, grid={"lr": ["1e-3", "-1"]}))
 
 
+def test_periodic_evaluation_reaches_each_job_and_leaves_its_run_alone(pusht_store_path):
+    plain, periodic = (expand(_spec(pusht_store_path, **extra)) for extra in ({}, {"eval_every": 5, "eval_episodes": 3}))
+    assert [job.key for job in plain] == [job.key for job in periodic]  # not part of the run or the protocol
+    assert "--eval-every" not in plain[0].argv
+    flags = periodic[0].argv
+    assert flags[flags.index("--eval-every") + 1] == "5" and flags[flags.index("--eval-episodes") + 1] == "3"
+    with pytest.raises(UsageError, match="eval_every must be >= 0"):
+        _spec(pusht_store_path, eval_every=-1)
+
+
 def test_yaml_and_toml_files_name_the_same_sweep(tmp_path, pusht_store_path):
     fixed = "\n".join(f"  {pair.split('=')[0]}: {pair.split('=')[1]}" for pair in TINY_SET)
     (tmp_path / "s.yaml").write_text(

@@ -22,7 +22,8 @@ def cmd_sweep(args) -> int:
         "grid": parse_grid(args.set_grid) or None, "overrides": parse_overrides(args.set) or None,
         "obs": args.obs, "preset": args.preset, "steps": args.steps, "batch_size": args.batch_size,
         "demo_episodes": args.demo_episodes, "demo_seed": args.demo_seed, "demos_path": args.demos_path,
-        "episodes": args.episodes, "eval_seed": args.eval_seed,
+        "episodes": args.episodes, "eval_seed": args.eval_seed, "eval_every": args.eval_every,
+        "eval_episodes": args.eval_episodes,
     }
     values.update({k: v for k, v in given.items() if v is not None})  # flags override the file
     if "tasks" not in values or "policies" not in values:
@@ -60,6 +61,9 @@ def register(sub) -> None:
     p.add_argument("--demos-path", default=None, help="train every job on this episode store")
     p.add_argument("--episodes", type=positive_int, default=None, help="evaluation episodes per job (default 50)")
     p.add_argument("--eval-seed", type=seed_int, default=None, help="seed of evaluation episode 0 (default 100000)")
+    p.add_argument("--eval-every", type=nonnegative_int, default=None,
+                   help="periodic evaluation during each job's training every N steps (default 0: none)")
+    p.add_argument("--eval-episodes", type=positive_int, default=None, help="episodes per periodic evaluation (default 50)")
     p.add_argument("--data", default=DEFAULT_DATA, help="root of the demo stores (default ./data)")
     p.add_argument("--runs", default=DEFAULT_RUNS, help="root of run directories (default ./runs)")
     p.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default {DEFAULT_RESULTS})")

@@ -78,8 +78,16 @@ class SweepSpec:
     demos_path: str | None = None
     episodes: int = 50
     eval_seed: int = 100_000
+    eval_every: int = 0
+    """Periodic evaluation during each job's training, every this many steps (0: none). It gives
+    the rows' best periodic success (``leaderboard --select best``) and the logs' time to success."""
+    eval_episodes: int = 50
+    """Episodes of each periodic evaluation."""
 
     def __post_init__(self) -> None:
+        if self.eval_every < 0 or self.eval_episodes < 1:
+            raise UsageError(f"eval_every must be >= 0 and eval_episodes >= 1, got {self.eval_every} and "
+                             f"{self.eval_episodes}")
         if not self.tasks or not self.policies or not self.seeds:
             raise UsageError("a sweep needs at least one task, one policy and one seed")
         clash = sorted(set(self.grid) & set(self.overrides))
@@ -150,7 +158,7 @@ def _normalize_file_values(values: dict[str, Any], path: Path) -> dict[str, Any]
 
 
 FILE_TYPES = {"obs": str, "preset": str, "demos_path": str, "steps": int, "batch_size": int, "demo_episodes": int,
-              "demo_seed": int, "episodes": int, "eval_seed": int}
+              "demo_seed": int, "episodes": int, "eval_seed": int, "eval_every": int, "eval_episodes": int}
 
 
 @dataclass(frozen=True)
@@ -178,6 +186,8 @@ def _run_flags(spec: SweepSpec, task: str, policy: str, seed: int, overrides: di
     flags = ["--task", task, "--policy", policy, "--obs", spec.obs, "--seed", str(seed),
              "--preset", spec.preset or PAPER_PRESET, "--demo-seed", str(spec.demo_seed),
              "--episodes", str(spec.episodes), "--eval-seed", str(spec.eval_seed)]
+    if spec.eval_every:
+        flags += ["--eval-every", str(spec.eval_every), "--eval-episodes", str(spec.eval_episodes)]
     for flag, value in (("--steps", spec.steps), ("--batch-size", spec.batch_size),
                         ("--demo-episodes", spec.demo_episodes), ("--demos-path", spec.demos_path)):
         if value is not None:
