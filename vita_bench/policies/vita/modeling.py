@@ -29,6 +29,17 @@ from vita_bench.policies.common.transformer import AdaLNBlock, init_flow_weights
 from vita_bench.policies.vita.configuration import VITAConfig
 
 
+def conv1d_as_matmul(conv: nn.Conv1d, x: torch.Tensor) -> torch.Tensor:
+    """``conv(x)`` as one matrix product over the unfolded windows (same weights, same function).
+
+    On the action encoder's tiny shapes (batch 128, T <= 16) oneDNN's conv1d forward and backward
+    took 1.6x the time of this form (20 of 88 ms of a state training step on a 2-core EPYC)."""
+    (k,), (stride,), (pad,) = conv.kernel_size, conv.stride, conv.padding
+    windows = F.pad(x, (pad, pad)).unfold(2, k, stride)  # (B, C_in, T_out, k)
+    out = F.linear(windows.transpose(1, 2).flatten(2), conv.weight.flatten(1), conv.bias)  # (B, T_out, C_out)
+    return out.transpose(1, 2)
+
+
 class ActionEncoder(nn.Module):
     """(B, T, D) -> (B, L): [Conv1d(k5, s2) -> ReLU] x n, flatten, Linear."""
 
@@ -48,7 +59,10 @@ class ActionEncoder(nn.Module):
                 nn.init.zeros_(m.bias)
 
     def forward(self, actions: torch.Tensor) -> torch.Tensor:
-        return self.out(self.convs(actions.transpose(1, 2)).flatten(1))
+        x = actions.transpose(1, 2)
+        for conv in self.convs[::2]:  # (Conv1d, ReLU) pairs
+            x = F.relu(conv1d_as_matmul(conv, x))
+        return self.out(x.flatten(1))
 
 
 class ActionDecoder(nn.Module):
