@@ -79,9 +79,10 @@ def plan_run(
 ) -> PlannedRun:
     """Validate every part of a run (task, policy, config values, demo set) and name it.
 
-    Without ``steps`` and ``batch_size``: the task's default budget and batch 128, or under the CPU
-    image recipe (``preset="cpu"`` with images) the family's ``cpu_image_steps`` and batch
-    :data:`CPU_IMAGE_BATCH_SIZE`."""
+    Without ``steps``, ``batch_size`` and ``demo_episodes``: the task's default budget, batch 128 and
+    the paper's demo count, or under the CPU image recipe (``preset="cpu"`` with images) the family's
+    ``cpu_image_steps`` and batch :data:`CPU_IMAGE_BATCH_SIZE`, or under the CPU state recipe
+    (``preset="cpu"`` with state) the task's ``cpu_state_budget`` where it has one."""
     task_spec = get_task(task)
     check_obs_mode(obs_mode)
     policy_class = load_policy_class(policy)
@@ -95,6 +96,8 @@ def plan_run(
     images = obs_mode == "image"
     size = camera_size(task_spec.name, config) if images else None
     size = size if size != task_spec.image_size else None  # the task's own size keeps older run ids
+    cpu_images = images and preset == "cpu"
+    budget = task_spec.cpu_state_budget if preset == "cpu" and not images else None
     store = None
     if demos_path is not None:
         store = EpisodeStore.load(demos_path, extra_cameras=False)
@@ -102,15 +105,18 @@ def plan_run(
         demos = DemoSpec(episodes=store.n_episodes, seed=int(store.attrs.get("seed", 0)), images=images,
                          store=store.fingerprint(), image_size=size)
     else:
-        demos = DemoSpec(episodes=demo_episodes or task_spec.paper_demos, seed=demo_seed, images=images,
-                         image_size=size)
-    cpu_images = images and preset == "cpu"
-    default_steps = (task_spec.cpu_image_steps if cpu_images else None) or task_spec.default_train_steps
+        demos = DemoSpec(episodes=demo_episodes or (budget.demos if budget else task_spec.paper_demos),
+                         seed=demo_seed, images=images, image_size=size)
+    if budget:
+        default_steps, default_batch = budget.steps, budget.batch_size
+    elif cpu_images:
+        default_steps, default_batch = task_spec.cpu_image_steps or task_spec.default_train_steps, CPU_IMAGE_BATCH_SIZE
+    else:
+        default_steps, default_batch = task_spec.default_train_steps, 128
     spec = RunSpec(
         task=task_spec.name, policy=policy, variant=str(getattr(config, "variant", "default")), obs_mode=obs_mode,
         preset=preset, overrides=canonical_overrides(config_class, preset, config), seed=seed,
-        steps=steps or default_steps, batch_size=batch_size or (CPU_IMAGE_BATCH_SIZE if cpu_images else 128),
-        demos=demos,
+        steps=steps or default_steps, batch_size=batch_size or default_batch, demos=demos,
     )
     return PlannedRun(spec, config, store)
 

@@ -7,6 +7,16 @@ from typing import Any
 
 
 @dataclass(frozen=True)
+class StateBudget:
+    """A CPU state recipe's training budget: what ``--preset cpu`` with state observations trains
+    when no ``--steps``, ``--batch-size`` or ``--demo-episodes`` is given (chosen from a measured search)."""
+
+    steps: int
+    batch_size: int
+    demos: int
+
+
+@dataclass(frozen=True)
 class TaskSpec:
     """Static facts about one task.
 
@@ -42,6 +52,8 @@ class TaskSpec:
     """Camera size of the family's CPU image recipe (``--preset cpu``); ``None``: ``image_size``."""
     cpu_image_steps: int | None = None
     """Training budget of the CPU image recipe when none is given; ``None``: ``default_train_steps``."""
+    cpu_state_budget: StateBudget | None = None
+    """Budget of the CPU state recipe; ``None``: ``default_train_steps``, batch 128, ``paper_demos``."""
     extra_metrics: tuple[str, ...] = ()
     """Per-step ``info`` keys whose episode maximum the evaluator reports (e.g. ``coverage``)."""
     store_info_keys: tuple[str, ...] = ()
