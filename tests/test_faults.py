@@ -1,6 +1,6 @@
 """Faults a user (or a careless script) causes: nothing lost, one line, a non-zero exit.
 
-One test (or a few) per item of the reliability contract in the README's "Guarantees". The
+One test (or a few) per item of the reliability contract in the "Guarantees" of docs/guarantees.md. The
 environment, episode-store, file-writing and registry faults have their own modules:
 tests/envs/test_env_input_checks.py, tests/test_store_validation.py, tests/test_fileio.py and
 tests/test_registry.py.
