@@ -1,6 +1,5 @@
 """`vita-bench bench` end to end on tiny sizes: every variant of Table 1 builds, runs and is measured."""
 
-import argparse
 import dataclasses
 
 import pandas as pd
@@ -107,7 +106,7 @@ def test_bench_preset_builds_the_cpu_recipe_at_the_tasks_cpu_camera(tmp_path, ca
     # the grid variant refuses the recipe's spatial-softmax pooling: skipped with its reason, not fatal
     assert table.variant.tolist() == ["VITA MLP"] and (table.preset == "cpu").all() and (table.image == "64x64").all()
     assert "skipped VITA grid transformer" in capsys.readouterr().out
-    paper = bench.build_variant(bench.VARIANTS[0], bench.bench_spec(argparse.Namespace(task="CloseBox")), "cpu")
+    paper = bench.build_variant(bench.VARIANTS[0], bench.bench_spec(bench.BenchOptions(task="CloseBox")), "cpu")
     assert table.params_m.iloc[0] * 1e6 < sum(p.numel() for p in paper.parameters()) / 10  # the small recipe
     assert main(["bench", "--task", "CloseBox", "--policies", "vita", "--preset", "nope", "--device", "cpu"]) == 2
     assert "valid presets: paper, cpu" in one_error_line(capsys)

@@ -1,4 +1,5 @@
-"""`vita-bench bench` refuses counts and dimensions below 1 at parse time (argparse exit 2)."""
+"""`vita-bench bench`'s flags (vita_bench.cli.bench) refuse counts and dimensions below 1 at parse time
+(argparse exit 2); the library's BenchOptions refuses them too."""
 
 from __future__ import annotations
 
@@ -6,8 +7,9 @@ import argparse
 
 import pytest
 
-from vita_bench.argtypes import whole_number
-from vita_bench.evaluation import bench
+from vita_bench.cli import bench
+from vita_bench.cli.options import whole_number
+from vita_bench.errors import UsageError
 
 
 def parse(*argv):
@@ -39,9 +41,9 @@ def test_good_values_parse():
     args = parse("--calls", "1", "--train-steps", "2", "--batch-size", "3", "--action-dim", "4", "--state-dim", "5",
                  "--image-size", "64X48")
     assert (args.calls, args.train_steps, args.batch_size, args.action_dim, args.state_dim) == (1, 2, 3, 4, 5)
-    assert args.image_size == "64x48"
+    assert args.image_size == (64, 48)
     defaults = parse()
-    assert (defaults.calls, defaults.train_steps, defaults.batch_size, defaults.image_size) == (50, 2, 32, "240x320")
+    assert (defaults.calls, defaults.train_steps, defaults.batch_size, defaults.image_size) == (50, 2, 32, (240, 320))
     assert defaults.precision == ("fp32",) and parse("--precision", "int8, fp32").precision == ("int8", "fp32")
 
 
@@ -58,3 +60,17 @@ def test_whole_number_with_a_maximum():
     assert parse_pct("0") == 0 and parse_pct("100") == 100
     with pytest.raises(argparse.ArgumentTypeError, match="^expected a whole number from 0 to 100, got 101$"):
         parse_pct("101")
+
+
+def test_bench_options_refuse_what_the_flags_refuse():
+    from vita_bench.evaluation.bench import LATENCY_SECONDS, BenchOptions
+
+    assert bench.LATENCY_SECONDS == LATENCY_SECONDS  # the budget the --calls help names
+    with pytest.raises(UsageError, match="^bad bench sizes: calls 0, image width 0; each must be >= 1$"):
+        BenchOptions(calls=0, image_size=(64, 0))
+    with pytest.raises(UsageError, match="valid: fp32, bf16, int8"):
+        BenchOptions(precisions=("fp16",))
+    args = parse("--policies", "vita, act", "--precision", "int8", "--image-size", "32x48")
+    options = bench.options_from_args(args)
+    assert (options.policies, options.precisions, options.image_size) == (("vita", "act"), ("int8",), (32, 48))
+    assert bench.options_from_args(parse()).policies == ()  # all: every built-in variant

@@ -6,7 +6,7 @@ import argparse
 import os
 import sys
 
-from vita_bench.cli import catalog, datasets, demos, evaluate, results, rl, sweep, train
+from vita_bench.cli import bench, catalog, datasets, demos, evaluate, results, rl, sweep, train
 from vita_bench.cli.options import Parser
 from vita_bench.errors import PluginError, UsageError
 from vita_bench.version import __version__
@@ -26,18 +26,7 @@ typical use:
 `vita-bench COMMAND --help` lists a command's flags with their defaults."""
 
 
-def register_bench(sub) -> None:
-    """The ``bench`` command (its flags and handler live with its measurements)."""
-    from vita_bench.evaluation import bench
-
-    p = sub.add_parser("bench", help="efficiency table: parameters, latency, peak memory (Table 1)",
-                       description="Build every policy variant at the paper's sizes and measure parameters, "
-                                   "latency and peak memory on one device.")
-    bench.add_arguments(p)
-    p.set_defaults(func=bench.cmd_bench)
-
-
-REGISTRARS = (catalog.register, demos.register, train.register, evaluate.register, register_bench, rl.register,
+REGISTRARS = (catalog.register, demos.register, train.register, evaluate.register, bench.register, rl.register,
               results.register, datasets.register, sweep.register)
 """The commands in the order the help lists them; each module adds its commands' parsers."""
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import importlib.util
 from pathlib import Path
 
+from vita_bench.cli.options import parse_overrides
 from vita_bench.errors import UsageError
 
 
@@ -22,7 +23,6 @@ def plan_from_args(args, device, choose_recipe: bool = True):
     CPU image recipe and says so (:func:`vita_bench.recipes.plan_for_device`), unless
     ``choose_recipe`` is off (a torchrun rank: its launcher chose and passed ``--preset``)."""
     from vita_bench import pipeline
-    from vita_bench.policies.config import parse_overrides
     from vita_bench.recipes import plan_for_device
 
     overrides = parse_overrides(args.set)

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from vita_bench.argtypes import camera_list
 from vita_bench.cli.context import video_request_from_args
 from vita_bench.cli.options import (
     DEFAULT_DATA,
     DEFAULT_DEMO_WORKERS,
     add_video_args,
+    camera_list,
     positive_int,
     seed_int,
     task_name,
@@ -46,7 +46,7 @@ def register(sub) -> None:
     p.add_argument("--no-images", action="store_true", help="skip camera images (state-only training)")
     p.add_argument("--cameras", type=camera_list, default=None, metavar="all|NAME,...",
                    help="also store these cameras' images as data/img_<camera> at the task's image size "
-                        "(`all`: every camera of the task, listed in the README's Demonstration store section; "
+                        "(`all`: every camera of the task, listed in docs/data-formats.md; "
                         "default: none, only the policy's camera, as data/img)")
     p.add_argument("--workers", type=positive_int, default=DEFAULT_DEMO_WORKERS,
                    help="expert processes; the store does not depend on it "

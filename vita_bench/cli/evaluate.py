@@ -18,6 +18,7 @@ from vita_bench.cli.options import (
     add_run_args,
     add_video_args,
     nonnegative_int,
+    parse_overrides,
     policy_epilog,
     positive_int,
 )
@@ -38,7 +39,6 @@ def _checkpoint_to_evaluate(args, protocol, execution):
         path = Path(args.checkpoint)
         if path.suffix != ".pt" and args.policy is not None and \
                 hasattr(load_policy_class(args.policy), "import_checkpoint"):  # a foreign file, e.g. model.zip
-            from vita_bench.policies.config import parse_overrides
 
             path = pipeline.import_checkpoint(args.policy, path, args.task, args.obs, parse_overrides(args.set),
                                               args.runs, args.run_dir, args.vecnormalize)

@@ -1,13 +1,18 @@
-"""The parser's building blocks: argparse classes, flag types, defaults and the flag groups commands share."""
+"""The parser's building blocks: argparse classes, flag types, defaults and the flag groups commands share.
+
+Only the standard library and :mod:`vita_bench.errors` are imported at module level, so building
+the whole parser (``vita-bench --help``) imports neither torch nor the environments' simulators.
+"""
 
 from __future__ import annotations
 
 import argparse
 import os
 import textwrap
+from collections.abc import Callable
 
-from vita_bench.argtypes import whole_number
 from vita_bench.errors import UsageError
+from vita_bench.imagesize import parse_hxw
 
 DEFAULT_DATA = "data"
 DEFAULT_RUNS = "runs"
@@ -52,6 +57,63 @@ class Parser(argparse.ArgumentParser):
 
     def error(self, message: str):
         self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+
+
+def whole_number(minimum: int, maximum: int | None = None) -> Callable[[str], int]:
+    """A ``type=`` function accepting whole numbers in ``[minimum, maximum]``; argparse exits 2 otherwise."""
+    wanted = f">= {minimum}" if maximum is None else f"from {minimum} to {maximum}"
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except (TypeError, ValueError):
+            raise argparse.ArgumentTypeError(f"expected a whole number {wanted}, got {text!r}") from None
+        if value < minimum or (maximum is not None and value > maximum):
+            raise argparse.ArgumentTypeError(f"expected a whole number {wanted}, got {value}")
+        return value
+
+    parse.__name__ = f"whole number {wanted}"  # what argparse names in its fallback message
+    return parse
+
+
+def image_size(text: str) -> tuple[int, int]:
+    """``HxW`` with both sides whole numbers >= 1 (e.g. ``240x320``), as ``(H, W)``."""
+    try:
+        return parse_hxw(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def camera_list(text: str) -> str | tuple[str, ...]:
+    """``all`` or comma-separated camera names (``zed_cam_left,wrist_cam_left``); the task checks the names."""
+    if text.strip() == "all":
+        return "all"
+    names = tuple(n.strip() for n in text.split(","))
+    if not all(names):
+        raise argparse.ArgumentTypeError(f"expected all or comma-separated camera names, got {text!r}")
+    return names
+
+
+def precision_list(text: str) -> tuple[str, ...]:
+    """One precision or a comma-separated list (``fp32,int8``), each named once."""
+    from vita_bench.runspec import PRECISIONS
+
+    values = tuple(dict.fromkeys(v.strip() for v in text.split(",") if v.strip()))
+    if not values or any(v not in PRECISIONS for v in values):
+        raise argparse.ArgumentTypeError(f"expected precisions from {', '.join(PRECISIONS)} (comma-separated), "
+                                         f"got {text!r}")
+    return values
+
+
+def parse_overrides(pairs: list[str] | None) -> dict[str, str]:
+    """Repeated ``--set KEY=VALUE`` as a dict (the config checks the keys and values)."""
+    out = {}
+    for pair in pairs or []:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise UsageError(f"bad --set {pair!r}: expected key=value")
+        out[key.strip()] = value.strip()
+    return out
 
 
 positive_int = whole_number(1)

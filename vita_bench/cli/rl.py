@@ -5,12 +5,19 @@ from __future__ import annotations
 from pathlib import Path
 
 from vita_bench.cli.context import print_row
-from vita_bench.cli.options import DEFAULT_RESULTS, DEFAULT_RUNS, add_rollout_args, positive_int, seed_int, task_name
+from vita_bench.cli.options import (
+    DEFAULT_RESULTS,
+    DEFAULT_RUNS,
+    add_rollout_args,
+    parse_overrides,
+    positive_int,
+    seed_int,
+    task_name,
+)
 
 
 def cmd_rl(args) -> int:
     from vita_bench import pipeline
-    from vita_bench.policies.config import parse_overrides
     from vita_bench.policies.runner import resolve_device
     from vita_bench.rl.train import plan_rl, train_rl
     from vita_bench.runspec import EvalProtocol

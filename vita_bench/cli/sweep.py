@@ -4,12 +4,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from vita_bench.cli.options import DEFAULT_DATA, DEFAULT_RESULTS, DEFAULT_RUNS, nonnegative_int, positive_int, seed_int
+from vita_bench.cli.options import (
+    DEFAULT_DATA,
+    DEFAULT_RESULTS,
+    DEFAULT_RUNS,
+    nonnegative_int,
+    parse_overrides,
+    positive_int,
+    seed_int,
+)
 from vita_bench.errors import UsageError
 
 
 def cmd_sweep(args) -> int:
-    from vita_bench.policies.config import parse_overrides
     from vita_bench.sweep import SweepOptions, SweepSpec, expand, load_sweep_file, parse_grid, parse_seeds, run_sweep
     from vita_bench.sweep.driver import write_sweep_leaderboard
     from vita_bench.sweep.grid import parse_list

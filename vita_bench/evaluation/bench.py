@@ -1,4 +1,6 @@
-"""``vita-bench bench``: the paper's efficiency table (Table 1 and its training-cost companion).
+"""The paper's efficiency table (Table 1 and its training-cost companion) as a library: typed
+:class:`BenchOptions` in, a table out (``vita-bench bench`` in :mod:`vita_bench.cli.bench` parses
+the flags and prints).
 
 Every variant is built with the paper's sizes for the task's dimensions and measured in one run on
 one device, at each asked precision: parameters (total and conditioning-only), latency per chunk at
@@ -16,8 +18,8 @@ memory is the limit) and ``roofline_x`` the measured head latency over it.
 On the CPU the batch-1 latencies and the bandwidth are measured with one intra-op thread (see
 :mod:`vita_bench.evaluation.efficiency`); training steps use :func:`vita_bench.threads.compute_threads`.
 
-``--preset NAME`` builds every variant from that preset of its policy's config instead of the
-paper's sizes (``cpu``: the CPU presets; with ``--task`` their image recipe's camera size too). A
+``preset`` builds every variant from that preset of its policy's config instead of the
+paper's sizes (``cpu``: the CPU presets; with a ``task`` their image recipe's camera size too). A
 variant the preset cannot build (the grid variants take no spatial-softmax pooling) is skipped with
 its reason; the ``preset`` column says which sizes a row measured.
 """
@@ -32,7 +34,6 @@ import pandas as pd
 import torch
 from torch.utils._pytree import tree_map
 
-from vita_bench.argtypes import image_size, whole_number
 from vita_bench.errors import PluginError, UsageError
 from vita_bench.evaluation.efficiency import (
     copy_bandwidth,
@@ -42,8 +43,7 @@ from vita_bench.evaluation.efficiency import (
     peak_memory_bytes,
     resident_bytes,
 )
-from vita_bench.fileio import atomic_write, check_writable
-from vita_bench.leaderboard.results import write_table
+from vita_bench.fileio import atomic_write
 from vita_bench.policies.base import PolicySpec
 from vita_bench.policies.config import PAPER_PRESET, build_config, canonical_preset
 from vita_bench.policies.precision import DTYPES, check_precision, convert_policy
@@ -81,56 +81,48 @@ LATENCY_SECONDS = 3.0
 """Time budget of one latency figure: keeps the default bench to a few minutes on a small CPU."""
 
 
-def precision_list(text: str) -> tuple[str, ...]:
-    """``--precision`` of the bench: one precision or a comma-separated list."""
-    import argparse
+@dataclass(frozen=True)
+class BenchOptions:
+    """What to measure and how; checked on construction (a bad value is one :class:`UsageError` line)."""
 
-    values = tuple(dict.fromkeys(v.strip() for v in text.split(",") if v.strip()))
-    bad = [v for v in values if v not in PRECISIONS]
-    if bad or not values:
-        raise argparse.ArgumentTypeError(f"expected precisions from {', '.join(PRECISIONS)} (comma-separated), got {text!r}")
-    return values
+    task: str | None = None
+    """Take the dimensions and camera from this task; ``None``: ``action_dim``, ``state_dim``, ``image_size``."""
+    action_dim: int = 21
+    state_dim: int = 21
+    image_size: tuple[int, int] = (240, 320)
+    policies: tuple[str, ...] = ()
+    """Policy names: built-ins give their Table 1 variants, any other registered policy one variant
+    with its default config; empty: every built-in variant."""
+    device: str = "auto"
+    preset: str | None = None
+    precisions: tuple[str, ...] = ("fp32",)
+    compile: bool = False
+    calls: int = 50
+    """Timed calls per latency figure (at most :data:`LATENCY_SECONDS` of them)."""
+    train_steps: int = 2
+    batch_size: int = 32
 
-
-def add_arguments(p) -> None:
-    positive = whole_number(1)
-    p.add_argument("--task", default=None, help="take dimensions and camera from a task (e.g. ThreadNeedle)")
-    p.add_argument("--action-dim", type=positive, default=21, help="without --task (default 21, AV-ALOHA)")
-    p.add_argument("--state-dim", type=positive, default=21, help="without --task (default 21)")
-    p.add_argument("--image-size", type=image_size, default="240x320", help="HxW of the one camera without --task")
-    p.add_argument("--policies", default="all",
-                   help="comma-separated policy names: built-ins give their Table 1 variants, any other registered "
-                        "policy (plugins too) is built with its default config (default all built-in variants)")
-    p.add_argument("--device", default="auto", help="auto (CUDA, then MPS, then the CPU), cpu, cuda or mps")
-    p.add_argument("--preset", default=None,
-                   help="build each policy from this preset of its config, e.g. cpu (with --task: the CPU image "
-                        "recipe's camera size too); default: the paper's sizes")
-    p.add_argument("--precision", type=precision_list, default=("fp32",),
-                   help="fp32, bf16, int8 or a comma-separated list: one row per variant and precision (default fp32)")
-    p.add_argument("--compile", action="store_true",
-                   help="also measure each head under torch.compile (reduce-overhead mode on CUDA)")
-    p.add_argument("--calls", type=positive, default=50,
-                   help=f"timed calls per latency figure, at most {LATENCY_SECONDS:g} s of them (default 50)")
-    p.add_argument("--train-steps", type=positive, default=2, help="timed fp32 training steps (default 2)")
-    p.add_argument("--batch-size", type=positive, default=32, help="training batch size (default 32)")
-    p.add_argument("--out", default=None, help="write the table as CSV")
-    p.add_argument("--plot", default=None, help="write a latency / memory bar chart PNG")
+    def __post_init__(self):
+        counts = {"action_dim": self.action_dim, "state_dim": self.state_dim, "calls": self.calls,
+                  "train_steps": self.train_steps, "batch_size": self.batch_size,
+                  "image height": self.image_size[0], "image width": self.image_size[1]}
+        bad = [f"{name} {value}" for name, value in counts.items() if value < 1]
+        if bad:
+            raise UsageError(f"bad bench sizes: {', '.join(bad)}; each must be >= 1")
+        unknown = [p for p in self.precisions if p not in PRECISIONS]
+        if unknown or not self.precisions:
+            raise UsageError(f"bad precisions {self.precisions!r}; valid: {', '.join(PRECISIONS)}")
 
 
-def bench_spec(args) -> PolicySpec:
-    if args.task:
+def bench_spec(options: BenchOptions) -> PolicySpec:
+    if options.task:
         from vita_bench.policies.runner import make_policy_spec
 
-        return make_policy_spec(args.task, "image")
-    try:
-        h, w = (int(v) for v in args.image_size.lower().split("x"))
-    except ValueError:
-        raise UsageError(f"bad --image-size {args.image_size!r}: expected HxW, e.g. 240x320") from None
-    if h < 1 or w < 1 or args.action_dim < 1 or args.state_dim < 1:  # add_arguments' types refuse these
-        raise UsageError(f"bad bench sizes: --image-size {args.image_size}, --action-dim {args.action_dim}, "
-                         f"--state-dim {args.state_dim}; each must be >= 1")
+        return make_policy_spec(options.task, "image")
+    h, w = options.image_size
     crop = (round(h * 0.9333), round(w * 0.9625)) if (h, w) == (240, 320) else (round(0.875 * h), round(0.875 * w))
-    return PolicySpec(BENCH_TASK, "image", args.action_dim, args.state_dim, image_shape=(3, h, w), crop_shape=crop)
+    return PolicySpec(BENCH_TASK, "image", options.action_dim, options.state_dim, image_shape=(3, h, w),
+                      crop_shape=crop)
 
 
 def random_batch(spec: PolicySpec, batch_size: int, device: torch.device, with_actions: bool,
@@ -227,19 +219,17 @@ def measure_training(variant: Variant, spec: PolicySpec, device: torch.device, t
     return {"train_mem_mib": train_mem, "train_step_ms": 1e3 * (time.perf_counter() - t0) / train_steps}
 
 
-def selected_variants(policies: str) -> list[Variant]:
-    """``--policies``: built-in names give their Table 1 variants, other registered names one default variant."""
-    if policies == "all":
+def selected_variants(policies: tuple[str, ...]) -> list[Variant]:
+    """Built-in names give their Table 1 variants, other registered names one default variant; none: all built-ins."""
+    if not policies:
         return list(VARIANTS)
     entries = discover()
     valid = sorted(n for n, e in entries.items() if e.error is None)
     out = []
-    for name in dict.fromkeys(p.strip() for p in policies.split(",") if p.strip()):
+    for name in dict.fromkeys(policies):
         if name not in valid:
             raise UsageError(f"unknown policy {name!r} in --policies; valid: all, {', '.join(valid)}")
         out += [v for v in VARIANTS if v.policy == name] or [Variant(name, name, (), "plugin")]
-    if not out:
-        raise UsageError(f"no policy in --policies {policies!r}; valid: all, {', '.join(valid)}")
     return out
 
 
@@ -257,14 +247,14 @@ def add_ratios(table: pd.DataFrame) -> pd.DataFrame:
     return table
 
 
-def measure_row(args, variant: Variant, spec: PolicySpec, device: torch.device, precision: str, compiled: bool,
-                preset: str | None) -> dict:
+def measure_row(options: BenchOptions, variant: Variant, spec: PolicySpec, device: torch.device, precision: str,
+                compiled: bool, preset: str | None) -> dict:
     """One row: inference figures, and in fp32 without compilation the training step's too."""
     try:
-        row = measure_inference(variant, spec, device, precision, compiled, args.calls, preset)
+        row = measure_inference(variant, spec, device, precision, compiled, options.calls, preset)
         if precision == "fp32" and not compiled:
             with compute_threads(device):
-                row.update(measure_training(variant, spec, device, args.train_steps, args.batch_size, preset))
+                row.update(measure_training(variant, spec, device, options.train_steps, options.batch_size, preset))
         return row
     except (UsageError, PluginError):
         raise
@@ -273,25 +263,27 @@ def measure_row(args, variant: Variant, spec: PolicySpec, device: torch.device, 
                           f"{type(exc).__name__}: {exc}") from exc
 
 
-def run_bench(args, say=print) -> pd.DataFrame:
+def run_bench(options: BenchOptions, say=print, progress: bool = True) -> pd.DataFrame:
+    """Every selected variant measured at every precision (and compiled, if asked): one row each."""
     from vita_bench.policies.runner import resolve_device
 
-    device = resolve_device(args.device)
-    for precision in args.precision:
+    device = resolve_device(options.device)
+    for precision in options.precisions:
         check_precision(precision, device, allow_emulated=True)
-    spec = bench_spec(args)
-    variants = selected_variants(args.policies)
-    jobs = [(v, p, c) for v in variants for p in args.precision for c in ((False, True) if args.compile else (False,))]
-    preset = canonical_preset(args.preset)
+    spec = bench_spec(options)
+    variants = selected_variants(options.policies)
+    jobs = [(v, p, c) for v in variants for p in options.precisions
+            for c in ((False, True) if options.compile else (False,))]
+    preset = canonical_preset(options.preset)
     for variant in variants:  # a preset a policy does not have is refused before any measuring
         build_config(load_policy_class(variant.policy).config_class, preset, dict(variant.overrides))
     rows, skipped = [], {}
-    with progress_bar(total=len(jobs), desc="bench", unit="row") as bar:
+    with progress_bar(total=len(jobs), desc="bench", unit="row", disable=not progress) as bar:
         for variant, precision, compiled in jobs:
             bar.set_postfix_str(f"{variant.label} {precision}{' compiled' if compiled else ''}")
             if variant.label not in skipped:
                 try:
-                    rows.append(measure_row(args, variant, spec, device, precision, compiled, preset))
+                    rows.append(measure_row(options, variant, spec, device, precision, compiled, preset))
                 except UsageError as exc:
                     if preset is None:
                         raise
@@ -300,7 +292,8 @@ def run_bench(args, say=print) -> pd.DataFrame:
     for label, reason in skipped.items():
         say(f"skipped {label}: it cannot be built with --preset {preset} ({reason})")
     if not rows:
-        raise UsageError(f"no variant in --policies {args.policies!r} can be built with --preset {preset}")
+        raise UsageError(f"no variant in --policies {','.join(options.policies) or 'all'} can be built with "
+                         f"--preset {preset}")
     table = add_ratios(pd.DataFrame(rows))
     table.insert(0, "device", device_name(device))
     # what the sizes came from: a task, or the --image-size/--action-dim/--state-dim given
@@ -310,6 +303,7 @@ def run_bench(args, say=print) -> pd.DataFrame:
 
 
 def plot(table: pd.DataFrame, path: str) -> None:
+    """A latency / memory bar chart of a bench table, written atomically as PNG."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -328,23 +322,3 @@ def plot(table: pd.DataFrame, path: str) -> None:
         atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
     finally:
         plt.close(fig)
-
-
-def cmd_bench(args) -> int:
-    for out in (args.out, args.plot):  # refuse an unwritable output before minutes of measuring
-        if out:
-            check_writable(out)
-    table = run_bench(args)
-    cols = ["variant", "preset", "image", "precision", "compiled", "params_m", "cond_params_m", "latency_ms", "head_latency_ms",
-            "head_latency_p90_ms", "infer_mem_mib", "head_mib_read", "roofline_ms", "roofline_x", "train_mem_mib",
-            "train_step_ms", "head_latency_x_vita", "infer_mem_x_vita"]
-    print(table[[c for c in cols if c in table]].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
-    print(f"device {table.device.iloc[0]}; copy bandwidth {table.bandwidth_gbs.iloc[0]:.1f} GB/s"
-          + (", latencies with 1 thread" if table.latency_threads.iloc[0] == 1 else ""))
-    if args.out:
-        write_table(table, args.out)
-        print(f"wrote {args.out}")
-    if args.plot:
-        plot(table, args.plot)
-        print(f"wrote {args.plot}")
-    return 0

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from vita_bench.errors import UsageError
+from vita_bench.imagesize import parse_hxw
 
 
 @dataclass
@@ -118,13 +119,10 @@ def parse_image_size(value: str) -> tuple[int, int] | None:
     if value in IMAGE_SIZE_WORDS:
         return None
     try:
-        h, w = (int(v) for v in value.lower().split("x"))
+        return parse_hxw(value, minimum=16)
     except ValueError:
-        h = w = 0
-    if h < 16 or w < 16:
         raise UsageError(f"bad value {value!r} for image_size; valid values: native, cpu or HxW "
-                         "(each side at least 16), e.g. 96x128")
-    return h, w
+                         "(each side at least 16), e.g. 96x128") from None
 
 
 def check_choice(config: Any, name: str, valid: tuple[str, ...]) -> None:
@@ -239,13 +237,3 @@ def field_docs(config_class: type) -> dict[str, str]:
                     and isinstance(after.value.value, str)):
                 docs[stmt.target.id] = " ".join(inspect.cleandoc(after.value.value).split())
     return {f.name: docs[f.name] for f in dataclasses.fields(config_class) if f.name in docs}
-
-
-def parse_overrides(pairs: list[str] | None) -> dict[str, str]:
-    out = {}
-    for pair in pairs or []:
-        key, sep, value = pair.partition("=")
-        if not sep or not key:
-            raise UsageError(f"bad --set {pair!r}: expected key=value")
-        out[key.strip()] = value.strip()
-    return out
