@@ -11,10 +11,11 @@ from policy_contract import STATS
 
 import vita_bench
 from vita_bench.cli import main
+from vita_bench.datasets.scripted import demo_store_path
 from vita_bench.datasets.store import EpisodeStore
 from vita_bench.envs import get_task, make_env
 from vita_bench.errors import UsageError
-from vita_bench.pipeline import demo_store_path, plan_run
+from vita_bench.pipeline import plan_run
 from vita_bench.policies.common.vision import SpatialSoftmax, conv_trunk, crop_rows
 from vita_bench.policies.runner import build_runner
 from vita_bench.recipes import identity_stats

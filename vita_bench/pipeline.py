@@ -1,9 +1,11 @@
 """The application layer: from a run's identity to demos, a checkpoint and a results row.
 
 The command line parses flags into a :class:`RunSpec` (through :func:`plan_run`, which validates
-everything before any work starts) and an :class:`EvalProtocol`, then calls
+everything before any work starts) and an :class:`EvalProtocol`, resolves one
+:class:`~vita_bench.workspace.Workspace` (where demo stores, run directories and results live) and
+one :class:`Execution` (how the work runs, and where its lines are said), then calls
 
-- :func:`ensure_demos`: the run's demo store, generated if missing;
+- :func:`ensure_demos`: the run's demo store, found or generated (:mod:`vita_bench.datasets.scripted`);
 - :func:`ensure_checkpoint`: the run's complete ``last.pt``, trained (or resumed) if missing;
 - :func:`evaluate`: a typed :class:`EvalResult` for a checkpoint under a protocol;
 - :func:`record`: the result appended to the results store.
@@ -15,6 +17,7 @@ another run.
 from __future__ import annotations
 
 import dataclasses
+import importlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +25,7 @@ from typing import Any
 
 import torch
 
+from vita_bench.datasets import scripted
 from vita_bench.datasets.observation import check_obs_mode
 from vita_bench.datasets.store import EpisodeStore
 from vita_bench.envs import get_task
@@ -33,8 +37,10 @@ from vita_bench.policies.config import build_config, canonical_overrides, canoni
 from vita_bench.policies.registry import load_policy_class
 from vita_bench.policies.runner import camera_size
 from vita_bench.runspec import DemoSpec, EvalProtocol, RunSpec
+from vita_bench.training import trainer
 from vita_bench.training.checkpoint import Checkpoint
-from vita_bench.training.trainer import PeriodicResult, TrainOptions, TrainResult, train
+from vita_bench.training.trainer import PeriodicResult, TrainOptions, TrainResult
+from vita_bench.workspace import Workspace
 
 Say = Callable[[str], None]
 CPU_IMAGE_BATCH_SIZE = 64
@@ -54,7 +60,7 @@ class PlannedRun:
 
 @dataclass
 class Execution:
-    """How rollouts run: not part of any identity (results do not depend on it)."""
+    """How the work runs: not part of any identity (results do not depend on it)."""
 
     envs: int = 1
     vectorization: str = "async"
@@ -62,6 +68,8 @@ class Execution:
     device: torch.device = torch.device("cpu")
     demo_workers: int = 1
     progress: bool = True
+    say: Say = field(default=print, repr=False)
+    """Where the stages' one-line reports go (a torchrun rank other than 0 says nothing)."""
 
 
 def plan_run(
@@ -116,32 +124,6 @@ def plan_run(
 
 
 # -- demos -------------------------------------------------------------------------------------
-def demo_store_path(data_root: str | Path, task: str, demos: DemoSpec) -> Path:
-    """Stores are named by what they hold: ``data/<task>/demos-<n>ep-seed<s>[-<h>x<w>|-state].zarr``
-    (a size only when not the task's camera size)."""
-    kind = ("-{}x{}".format(*demos.image_size) if demos.image_size else "") if demos.images else "-state"
-    return Path(data_root) / task / f"demos-{demos.episodes}ep-seed{demos.seed}{kind}.zarr"
-
-
-def make_demos(task: str, demos: DemoSpec, data_root: str | Path, execution: Execution, say: Say,
-               path: str | Path | None = None, cameras: str | tuple[str, ...] | None = None) -> Path:
-    """Generate the scripted demo set ``demos`` and save it (by default under its content name).
-
-    ``cameras`` adds other cameras' images (``img_<camera>``); training does not read them, so the
-    store still serves the runs that its name says it does."""
-    from vita_bench.datasets.demos import check_cameras, generate_demos
-    from vita_bench.fileio import check_writable
-
-    task = get_task(task).name  # the store's path and attributes use the canonical spelling
-    check_cameras(task, cameras, demos.images)  # a bad name fails before anything is written
-    path = check_writable(path or demo_store_path(data_root, task, demos))
-    store, report = generate_demos(task, demos.episodes, seed=demos.seed, with_images=demos.images,
-                                   progress=execution.progress, workers=execution.demo_workers, cameras=cameras,
-                                   image_size=demos.image_size)
-    say(report.summary())
-    return store.save(path)
-
-
 def demo_videos(store_path: str | Path, request) -> list[Path]:
     """Videos of a scripted store's expert attempts (a VideoRequest picks them), written atomically to
     ``<store>_videos/``; returns the kept files."""
@@ -164,37 +146,15 @@ def demo_videos(store_path: str | Path, request) -> list[Path]:
     return [target / name for name in names]
 
 
-def ensure_demos(run: PlannedRun, data_root: str | Path, execution: Execution, say: Say = print) -> EpisodeStore:
-    """The run's demo store: the explicit one, an existing store that holds the set (an image store
-    serves a state run), or a newly generated one."""
+def ensure_demos(run: PlannedRun, workspace: Workspace, execution: Execution) -> EpisodeStore:
+    """The run's demo store: the explicit one, or the scripted set under the data root, found or generated."""
     if run.store is not None:
         return run.store
-    spec, task_spec = run.spec, get_task(run.spec.task)
-    # any image store holds a state run's demos; the task's camera size is the one looked for
-    with_images = spec.demos if spec.demos.images else dataclasses.replace(spec.demos, images=True)
-    candidates = [demo_store_path(data_root, spec.task, with_images)]
-    if not spec.demos.images:
-        candidates.append(demo_store_path(data_root, spec.task, spec.demos))
-    # Under the lock of the store this run would generate: concurrent runs (a sweep's jobs) that need
-    # the same missing demos wait for one of them to make it instead of each making it.
-    from vita_bench.fileio import locked
-
-    with locked(candidates[-1]):
-        for path in candidates:
-            if path.exists():
-                store = EpisodeStore.load(path, extra_cameras=False)
-                store.check_fits(task_spec, spec.demos.images, image_size=spec.demos.image_size)
-                return store
-        say(f"no demonstrations at {candidates[-1]}: generating {spec.demos.episodes} scripted {spec.task} episodes "
-            f"(seeds from {spec.demos.seed}{', with images' if spec.demos.images else ', state only'})")
-        return EpisodeStore.load(make_demos(spec.task, spec.demos, data_root, execution, say), extra_cameras=False)
+    return scripted.ensure_demos(workspace.data, run.spec.task, run.spec.demos, workers=execution.demo_workers,
+                                 progress=execution.progress, say=execution.say)
 
 
 # -- training ----------------------------------------------------------------------------------
-def run_dir(spec: RunSpec, runs_root: str | Path) -> Path:
-    return Path(runs_root) / spec.task / spec.name
-
-
 def periodic_evaluator(spec: RunSpec, options: TrainOptions, execution: Execution):
     """The periodic evaluation a training run calls on a runner."""
 
@@ -220,19 +180,25 @@ def complete_checkpoint(run: PlannedRun, directory: Path) -> Path | None:
     return last if ckpt.step >= run.spec.steps else None
 
 
+def train(run: PlannedRun, workspace: Workspace, options: TrainOptions, execution: Execution) -> TrainResult:
+    """Train (or resume, or confirm complete) the run in its directory, generating its demos if needed."""
+    directory = workspace.run_directory(run.spec)
+    store = ensure_demos(run, workspace, execution)
+    execution.say(f"training {run.spec.describe()} on {execution.device} -> {directory}")
+    return trainer.train(run.spec, run.config, store, directory, options, execution.device,
+                         periodic_eval=periodic_evaluator(run.spec, options, execution) if options.eval_every else None,
+                         progress=execution.progress, say=execution.say)
+
+
 def train_run(run: PlannedRun, data_root: str | Path, runs_root: str | Path, options: TrainOptions,
               execution: Execution, directory: str | Path | None = None, say: Say = print) -> TrainResult:
-    """Train (or resume, or confirm complete) the run, generating its demos if needed."""
-    directory = Path(directory) if directory is not None else run_dir(run.spec, runs_root)
-    store = ensure_demos(run, data_root, execution, say)
-    say(f"training {run.spec.describe()} on {execution.device} -> {directory}")
-    return train(run.spec, run.config, store, directory, options, execution.device,
-                 periodic_eval=periodic_evaluator(run.spec, options, execution) if options.eval_every else None,
-                 progress=execution.progress, say=say)
+    """:func:`train` with the workspace given as its parts (the form scripts written before
+    :class:`Workspace` call)."""
+    return train(run, Workspace(data_root, runs_root, run_dir=directory), options,
+                 dataclasses.replace(execution, say=say))
 
 
-def prepare_ranks(run: PlannedRun, nproc: int, data_root: str | Path, runs_root: str | Path, execution: Execution,
-                  directory: str | Path | None = None, say: Say = print) -> None:
+def prepare_ranks(run: PlannedRun, nproc: int, workspace: Workspace, execution: Execution) -> None:
     """What ``nproc`` training processes of the run would each refuse, refused once here (one line),
     and the run's demos made once, before they start."""
     from vita_bench.datasets.sampler import WindowSampler
@@ -240,37 +206,44 @@ def prepare_ranks(run: PlannedRun, nproc: int, data_root: str | Path, runs_root:
     from vita_bench.training.distributed import check_batch_size, check_full_batches
 
     check_batch_size(run.spec.batch_size, nproc)
-    directory = Path(directory) if directory is not None else run_dir(run.spec, runs_root)
+    directory = workspace.run_directory(run.spec)
     complete_checkpoint(run, directory)  # another run's last.pt there is refused
     with locked(check_writable(directory / "last.pt"), blocking=False):  # in use by another process: refused
         pass
-    store = ensure_demos(run, data_root, execution, say)
+    store = ensure_demos(run, workspace, execution)
     policy_class = load_policy_class(run.spec.policy)
     windows = len(WindowSampler(store, run.spec.obs_mode, policy_class.horizon, policy_class.n_action_steps))
     check_full_batches(windows, run.spec.batch_size, nproc)
 
 
-def ensure_checkpoint(run: PlannedRun, data_root: str | Path, runs_root: str | Path, options: TrainOptions,
-                      execution: Execution, directory: str | Path | None = None, say: Say = print) -> Path:
+def ensure_checkpoint(run: PlannedRun, workspace: Workspace, options: TrainOptions, execution: Execution) -> Path:
     """The run's complete ``last.pt``; trains the run (saying so, with its budget) when it has none."""
-    directory = Path(directory) if directory is not None else run_dir(run.spec, runs_root)
+    directory = workspace.run_directory(run.spec)
     last = complete_checkpoint(run, directory)
     if last is not None:
         return last
-    say(f"run {run.spec.run_id} has no complete checkpoint under {directory}: training it for "
-        f"{run.spec.steps} steps")
-    return train_run(run, data_root, runs_root, options, execution, directory, say).last
+    execution.say(f"run {run.spec.run_id} has no complete checkpoint under {directory}: training it for "
+                  f"{run.spec.steps} steps")
+    return train(run, workspace, options, execution).last
+
+
+def imports_checkpoints(policy: str) -> bool:
+    """Whether the policy reads model files of another library (its ``checkpoint_importer`` hook)."""
+    return load_policy_class(policy).checkpoint_importer is not None
 
 
 def import_checkpoint(policy: str, path: str | Path, task: str | None, obs_mode: str | None,
-                      overrides: dict[str, str], runs_root: str | Path, directory: str | Path | None = None,
-                      statistics: str | Path | None = None) -> Path:
-    """A foreign model file (a policy class with ``import_checkpoint``, e.g. ``sb3``) saved as the
-    ``last.pt`` of its run directory, which its identity (the file's hash) names."""
+                      overrides: dict[str, str], workspace: Workspace, statistics: str | Path | None = None) -> Path:
+    """A foreign model file read by the policy's ``checkpoint_importer`` hook (e.g. ``sb3``'s), saved
+    as the ``last.pt`` of its run directory, which its identity (the file's hash) names."""
+    hook = load_policy_class(policy).checkpoint_importer
+    if hook is None:
+        raise UsageError(f"policy {policy!r} reads only vita-bench checkpoints (.pt files), not {path}")
     if task is None:
         raise UsageError(f"a {policy} model file does not name its task: give --task")
-    ckpt = load_policy_class(policy).import_checkpoint(Path(path), task, obs_mode, overrides, statistics)
-    directory = Path(directory) if directory is not None else run_dir(ckpt.run, runs_root)
+    module, _, function = hook.partition(":")
+    ckpt = getattr(importlib.import_module(module), function)(Path(path), task, obs_mode, overrides, statistics)
+    directory = workspace.run_directory(ckpt.run)
     last = directory / "last.pt"
     if last.exists() and Checkpoint.load(last).run != ckpt.run:
         raise UsageError(ckpt.run.mismatch(Checkpoint.load(last).run, str(last)))

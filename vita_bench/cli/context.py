@@ -1,13 +1,20 @@
-"""What commands build from their parsed flags: the execution, the planned run, training options,
-video requests, and the one-line result they print."""
+"""What commands build from their parsed flags: the workspace, the execution, the planned run,
+training options, video requests, and the one-line result they print."""
 
 from __future__ import annotations
 
 import importlib.util
-from pathlib import Path
 
 from vita_bench.cli.options import parse_overrides
 from vita_bench.errors import UsageError
+from vita_bench.workspace import DEFAULT_DATA, DEFAULT_RESULTS, DEFAULT_RUNS, Workspace
+
+
+def workspace_from_args(args) -> Workspace:
+    """Where the command's files live: ``--data``, ``--runs``, ``--run-dir`` and ``--results``, as far
+    as the command has them."""
+    return Workspace(data=getattr(args, "data", DEFAULT_DATA), runs=getattr(args, "runs", DEFAULT_RUNS),
+                     results=getattr(args, "results", DEFAULT_RESULTS), run_dir=getattr(args, "run_dir", None) or None)
 
 
 def execution_from_args(args):
@@ -18,7 +25,7 @@ def execution_from_args(args):
                      device=resolve_device(args.device), demo_workers=args.demo_workers, progress=not args.quiet)
 
 
-def plan_from_args(args, device, choose_recipe: bool = True):
+def plan_from_args(args, workspace: Workspace, device, choose_recipe: bool = True):
     """The run the flags name; image training without a preset on a CPU-only ``device`` takes the
     CPU image recipe and says so (:func:`vita_bench.recipes.plan_for_device`), unless
     ``choose_recipe`` is off (a torchrun rank: its launcher chose and passed ``--preset``)."""
@@ -32,9 +39,8 @@ def plan_from_args(args, device, choose_recipe: bool = True):
                                  args.steps, args.batch_size, args.demo_episodes, args.demo_seed, args.demos_path)
 
     def trained(run) -> bool:
-        directory = Path(args.run_dir) if args.run_dir else pipeline.run_dir(run.spec, args.runs)
         try:
-            return pipeline.complete_checkpoint(run, directory) is not None
+            return pipeline.complete_checkpoint(run, workspace.run_directory(run.spec)) is not None
         except UsageError:  # --run-dir holds another run: this one is not trained there
             return False
 

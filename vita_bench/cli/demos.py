@@ -16,15 +16,15 @@ from vita_bench.cli.options import (
 
 
 def cmd_demos(args) -> int:
+    from vita_bench.datasets.scripted import make_demos
     from vita_bench.envs import get_task
-    from vita_bench.pipeline import Execution, make_demos
     from vita_bench.runspec import DemoSpec
 
     demos = DemoSpec(episodes=args.episodes or get_task(args.task).paper_demos, seed=args.seed,
                      images=not args.no_images)
-    execution = Execution(demo_workers=args.workers, progress=not args.quiet)
     videos = video_request_from_args(args)
-    path = make_demos(args.task, demos, args.data, execution, print, args.out, cameras=args.cameras)
+    path = make_demos(args.task, demos, args.data, args.out, cameras=args.cameras, workers=args.workers,
+                      progress=not args.quiet)
     print(f"wrote {demos.episodes} episodes to {path}")
     if videos is not None:
         from vita_bench.pipeline import demo_videos

@@ -11,6 +11,7 @@ from vita_bench.cli.context import (
     print_row,
     train_options_from_args,
     video_request_from_args,
+    workspace_from_args,
 )
 from vita_bench.cli.options import (
     DEFAULT_RESULTS,
@@ -26,22 +27,20 @@ from vita_bench.errors import UsageError
 from vita_bench.runspec import PRECISIONS
 
 
-def _checkpoint_to_evaluate(args, protocol, execution):
+def _checkpoint_to_evaluate(args, protocol, workspace, execution):
     """``--checkpoint`` (checked against any --policy/--task/--obs given), or the run the flags name:
     the checkpoint path and its RunSpec."""
     from vita_bench import pipeline
-    from vita_bench.policies.registry import load_policy_class
     from vita_bench.training.checkpoint import Checkpoint
 
     if args.checkpoint:
         if args.best:
             raise UsageError("--best evaluates a run's best.pt; give either --best with the run's flags or --checkpoint FILE")
         path = Path(args.checkpoint)
-        if path.suffix != ".pt" and args.policy is not None and \
-                hasattr(load_policy_class(args.policy), "import_checkpoint"):  # a foreign file, e.g. model.zip
-
+        if path.suffix != ".pt" and args.policy is not None and pipeline.imports_checkpoints(args.policy):
+            # a foreign file, e.g. model.zip, read by the policy's checkpoint_importer hook
             path = pipeline.import_checkpoint(args.policy, path, args.task, args.obs, parse_overrides(args.set),
-                                              args.runs, args.run_dir, args.vecnormalize)
+                                              workspace, args.vecnormalize)
             print(f"imported {args.checkpoint} as {path}")
         elif args.vecnormalize:
             raise UsageError("--vecnormalize belongs to an SB3 model file: give --policy sb3 --checkpoint model.zip")
@@ -55,10 +54,9 @@ def _checkpoint_to_evaluate(args, protocol, execution):
         return path, run
     if args.policy is None or args.task is None:
         raise UsageError("eval needs --policy and --task, or --checkpoint FILE")
-    run = plan_from_args(args, execution.device)
-    directory = Path(args.run_dir) if args.run_dir else pipeline.run_dir(run.spec, args.runs)
-    pipeline.ensure_checkpoint(run, args.data, args.runs, train_options_from_args(args), execution, directory)
-    path = pipeline.checkpoint_of(directory, protocol)
+    run = plan_from_args(args, workspace, execution.device)
+    pipeline.ensure_checkpoint(run, workspace, train_options_from_args(args), execution)
+    path = pipeline.checkpoint_of(workspace.run_directory(run.spec), protocol)
     print(f"evaluating {path} ({run.spec.describe()})")
     return path, run.spec
 
@@ -72,20 +70,21 @@ def cmd_eval(args) -> int:
 
     kind = "file" if args.checkpoint else ("best" if args.best else "last")
     protocol = EvalProtocol(episodes=args.episodes, eval_seed=args.eval_seed, checkpoint=kind, precision=args.precision)
+    workspace = workspace_from_args(args)
     execution = execution_from_args(args)
     check_precision(args.precision, execution.device)  # before any training or rollout
-    pipeline.check_results(args.results)  # refuse before the work if the store can't take the row
+    pipeline.check_results(workspace.results)  # refuse before the work if the store can't take the row
     videos = video_request_from_args(args)
-    checkpoint, run = _checkpoint_to_evaluate(args, protocol, execution)
+    checkpoint, run = _checkpoint_to_evaluate(args, protocol, workspace, execution)
     with contextlib.ExitStack() as stack:
         recorder = None
         if videos is not None:
             from vita_bench.evaluation.video import EpisodeVideos
 
-            recorder = EpisodeVideos(run.task, videos, stack.enter_context(video_staging(args.results)))
+            recorder = EpisodeVideos(run.task, videos, stack.enter_context(video_staging(workspace.results)))
         result = pipeline.evaluate(checkpoint, protocol, execution, recorder)
-        path = pipeline.record(result, args.results)
-        outputs = save_eval_outputs(result, args.results, recorder.finish() if recorder else [])
+        path = pipeline.record(result, workspace.results)
+        outputs = save_eval_outputs(result, workspace.results, recorder.finish() if recorder else [])
     row = result.row
     print_row(row)
     print(f"latency per chunk (batch 1, {row.device}): {row.latency_ms_median:.2f} ms median, "

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
-from vita_bench.cli.context import print_row
+from vita_bench.cli.context import print_row, workspace_from_args
 from vita_bench.cli.options import (
     DEFAULT_RESULTS,
     DEFAULT_RUNS,
@@ -24,8 +22,9 @@ def cmd_rl(args) -> int:
 
     protocol = EvalProtocol(episodes=args.episodes, eval_seed=args.eval_seed, checkpoint="last")
     run = plan_rl(args.task, args.algo, args.obs, args.seed, parse_overrides(args.set), args.residual_over)
-    pipeline.check_results(args.results)
-    directory = Path(args.run_dir) if args.run_dir else pipeline.run_dir(run.spec, args.runs)
+    workspace = workspace_from_args(args)
+    pipeline.check_results(workspace.results)
+    directory = workspace.run_directory(run.spec)
     device = resolve_device(args.device)
     result = train_rl(run, directory, device, progress=not args.quiet)
     if result.trained:
@@ -33,7 +32,7 @@ def cmd_rl(args) -> int:
     execution = pipeline.Execution(envs=args.envs, vectorization=args.vectorization, device=device,
                                    progress=not args.quiet)
     evaluated = pipeline.evaluate(result.checkpoint, protocol, execution)
-    path = pipeline.record(evaluated, args.results)
+    path = pipeline.record(evaluated, workspace.results)
     print_row(evaluated.row)
     print(f"appended to {path}")
     return 0

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from vita_bench.cli.context import execution_from_args, plan_from_args, train_options_from_args
+from vita_bench.cli.context import execution_from_args, plan_from_args, train_options_from_args, workspace_from_args
 from vita_bench.cli.options import add_execution_args, add_run_args, nonnegative_int, policy_epilog, positive_int
 from vita_bench.errors import UsageError
 
@@ -23,18 +23,19 @@ def _without_nproc(argv: list[str]) -> list[str]:
 
 
 def cmd_train(args) -> int:
-    from vita_bench.pipeline import prepare_ranks, train_run
+    from vita_bench.pipeline import prepare_ranks, train
     from vita_bench.policies.config import PAPER_PRESET
     from vita_bench.training.distributed import World, relaunch
 
     world = World.from_env()
+    workspace = workspace_from_args(args)
     execution = execution_from_args(args)
-    run = plan_from_args(args, execution.device, choose_recipe=not world.distributed)
+    run = plan_from_args(args, workspace, execution.device, choose_recipe=not world.distributed)
     if args.nproc > 1:
         if world.distributed:
             raise UsageError("--nproc starts its own processes; under torchrun leave it out (torchrun's "
                              "--nproc_per_node chooses them)")
-        prepare_ranks(run, args.nproc, args.data, args.runs, execution, args.run_dir)
+        prepare_ranks(run, args.nproc, workspace, execution)
         # the ranks train the run planned here, not a recipe each of them would choose again
         chosen = ["--preset", run.spec.preset or PAPER_PRESET]
         code = relaunch(args.nproc, _without_nproc(args.argv) + chosen)
@@ -44,8 +45,8 @@ def cmd_train(args) -> int:
         return code
     if not world.is_main:  # rank 0 speaks for the run
         execution.progress = False
-    say = print if world.is_main else (lambda _: None)
-    result = train_run(run, args.data, args.runs, train_options_from_args(args), execution, args.run_dir, say)
+        execution.say = lambda _: None
+    result = train(run, workspace, train_options_from_args(args), execution)
     if not world.is_main:
         return 0
     print(f"trained {result.trained} steps in {result.seconds:.0f} s (run at step {result.steps} of "

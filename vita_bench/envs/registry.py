@@ -7,11 +7,13 @@ from typing import Any
 
 import gymnasium as gym
 
+from vita_bench.envs import av_aloha, closebox, pusht, robomimic
 from vita_bench.envs.expert import Expert, expert_rng
 from vita_bench.envs.spec import TaskSpec
 from vita_bench.errors import UsageError
 
 TASKS: dict[str, TaskSpec] = {}
+"""The registered tasks by name, in the order of :data:`TASK_TABLE`."""
 
 
 def register_task(spec: TaskSpec) -> TaskSpec:
@@ -51,10 +53,8 @@ def make_expert(name: str, env: gym.Env, seed: int | None = None) -> Expert:
     return expert_cls(env.unwrapped, expert_rng(seed))
 
 
-# Task families register themselves on import.
-# The order of these imports is the order of the task table (`vita-bench tasks`, README): kept by hand.
-# isort: off
-from vita_bench.envs import pusht  # noqa: E402,F401
-from vita_bench.envs import robomimic, closebox  # noqa: E402,F401
-from vita_bench.envs import av_aloha  # noqa: E402,F401
-# isort: on
+TASK_TABLE: tuple[TaskSpec, ...] = (pusht.PUSHT, robomimic.CAN, robomimic.SQUARE, closebox.CLOSEBOX, *av_aloha.TASKS)
+"""Every task, in the order of the task table (`vita-bench tasks`, README). The families declare their
+TaskSpecs and import nothing from here: the table is plain data."""
+for _spec in TASK_TABLE:
+    register_task(_spec)

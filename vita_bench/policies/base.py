@@ -85,6 +85,12 @@ class Policy(nn.Module, ABC):
     learns_from_demos: ClassVar[bool] = True
     """False for a policy trained elsewhere (an SB3 agent imported from its file): ``train`` refuses
     it and never calls its :meth:`compute_loss`."""
+    checkpoint_importer: ClassVar[str | None] = None
+    """Hook for model files of another library: ``"module:function"`` of a function
+    ``(path, task, obs_mode, overrides, statistics) -> Checkpoint`` that reads such a file (SB3's
+    ``model.zip``) as a checkpoint of this policy. ``vita-bench eval --policy NAME --checkpoint FILE``
+    calls it for a file that is not a ``.pt``; ``None`` (the default): only vita-bench checkpoints.
+    Named as a string, like a task's entry points, so the policy's module need not import the reader."""
 
     observer: nn.Module | None
     """The shared observation encoder, observation dict -> features; ``None`` until set."""

@@ -25,10 +25,10 @@ import pandas as pd
 from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write
 from vita_bench.leaderboard.results import append_rows, check_store, done_keys
-from vita_bench.pipeline import run_dir
 from vita_bench.progress import progress_bar
 from vita_bench.sweep.grid import Job, sweep_id
 from vita_bench.sweep.job import JobOutcome
+from vita_bench.workspace import Workspace
 
 STATUS_COLUMNS = ["job", "task", "policy", "seed", "overrides", "run_id", "protocol_id", "status", "attempts",
                   "seconds", "node", "row_id", "error"]
@@ -136,7 +136,7 @@ def run_sweep(jobs: list[Job], options: SweepOptions, say: Callable[[str], None]
     def submit(job: Job, row: dict):
         row["attempts"] += 1
         row["status"] = "running"
-        log = run_dir(job.run, options.runs) / "sweep-job.log"
+        log = Workspace(runs=options.runs).run_directory(job.run) / "sweep-job.log"
         log.parent.mkdir(parents=True, exist_ok=True)
         return remote.remote(list(job.argv), execution, options.cpus_per_job, str(log))
 

@@ -31,7 +31,6 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering unless the user chose otherwise
 
-from vita_bench.envs.registry import register_task  # noqa: E402
 from vita_bench.envs.spec import TaskSpec  # noqa: E402
 
 _COMMON = dict(
@@ -52,20 +51,21 @@ _COMMON = dict(
 )
 
 # name, environment-state size (7 per free object), the paper's demo count
-for _name, _env_state_dim, _paper_demos in (
-    ("CubeTransfer", 7, 200),
-    ("ThreadNeedle", 14, 200),
-    ("SlotInsertion", 14, 100),
-    ("HookPackage", 14, 100),
-    ("PourTestTube", 21, 100),
-):
-    register_task(
-        TaskSpec(
-            name=_name,
-            env_entry_point=f"vita_bench.envs.av_aloha.env:{_name}Env",
-            expert_entry_point=f"vita_bench.envs.av_aloha.expert:{_name}Expert",
-            env_state_dim=_env_state_dim,
-            paper_demos=_paper_demos,
-            **_COMMON,
-        )
+TASKS = tuple(
+    TaskSpec(
+        name=name,
+        env_entry_point=f"vita_bench.envs.av_aloha.env:{name}Env",
+        expert_entry_point=f"vita_bench.envs.av_aloha.expert:{name}Expert",
+        env_state_dim=env_state_dim,
+        paper_demos=paper_demos,
+        **_COMMON,
     )
+    for name, env_state_dim, paper_demos in (
+        ("CubeTransfer", 7, 200),
+        ("ThreadNeedle", 14, 200),
+        ("SlotInsertion", 14, 100),
+        ("HookPackage", 14, 100),
+        ("PourTestTube", 21, 100),
+    )
+)
+"""The five tasks, in the order of the task table (registered by :mod:`vita_bench.envs.registry`)."""

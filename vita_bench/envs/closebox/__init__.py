@@ -1,28 +1,25 @@
 """CloseBox: close a box's hinged lid by pushing its flap (RLBench-style; MuJoCo, Franka Panda).
 
-Registered on import; MuJoCo and the scene are built only when the environment is made.
+Registered by :mod:`vita_bench.envs.registry`; MuJoCo and the scene are built only when the environment is made.
 """
 
-from vita_bench.envs.registry import register_task
 from vita_bench.envs.spec import TaskSpec
 
-CLOSEBOX = register_task(
-    TaskSpec(
-        name="CloseBox",
-        family="closebox",
-        env_entry_point="vita_bench.envs.closebox.env:CloseBoxEnv",
-        expert_entry_point="vita_bench.envs.closebox.expert:CloseBoxExpert",
-        action_dim=9,
-        state_dim=9,
-        env_state_dim=8,
-        fps=20.0,
-        max_episode_steps=200,
-        camera="head_cam",
-        scene_cameras=("head_cam", "front"),
-        image_size=(128, 128),
-        paper_demos=200,
-        default_train_steps=2000,
-        cpu_image_size=(64, 64),
-        cpu_image_steps=4000,
-    )
+CLOSEBOX = TaskSpec(
+    name="CloseBox",
+    family="closebox",
+    env_entry_point="vita_bench.envs.closebox.env:CloseBoxEnv",
+    expert_entry_point="vita_bench.envs.closebox.expert:CloseBoxExpert",
+    action_dim=9,
+    state_dim=9,
+    env_state_dim=8,
+    fps=20.0,
+    max_episode_steps=200,
+    camera="head_cam",
+    scene_cameras=("head_cam", "front"),
+    image_size=(128, 128),
+    paper_demos=200,
+    default_train_steps=2000,
+    cpu_image_size=(64, 64),
+    cpu_image_steps=4000,
 )

@@ -1,9 +1,8 @@
 """PushT: push a T-shaped block onto a T-shaped goal region (pymunk 7)."""
 
-from vita_bench.envs.registry import register_task
 from vita_bench.envs.spec import TaskSpec
 
-PUSHT = register_task(
+PUSHT = (  # registered by vita_bench.envs.registry, which lists every task
     TaskSpec(
         name="PushT",
         family="pusht",

@@ -1,10 +1,9 @@
 """Robomimic tasks (robosuite, Panda, OSC_POSE at 20 Hz): Square and Can.
 
-Importing this package registers the tasks; robosuite itself is imported only when one of the
+The tasks are registered by :mod:`vita_bench.envs.registry`; robosuite itself is imported only when one of the
 environments is built (see :mod:`vita_bench.envs.robomimic._robosuite`).
 """
 
-from vita_bench.envs.registry import register_task
 from vita_bench.envs.spec import TaskSpec
 
 _COMMON = dict(
@@ -19,26 +18,22 @@ _COMMON = dict(
     cpu_image_steps=4000,
 )
 
-CAN = register_task(
-    TaskSpec(
-        name="Can",
-        env_entry_point="vita_bench.envs.robomimic.env:CanEnv",
-        expert_entry_point="vita_bench.envs.robomimic.expert:CanExpert",
-        max_episode_steps=200,
-        paper_demos=192,
-        scene_cameras=("frontview", "birdview", "agentview", "robot0_robotview", "robot0_eye_in_hand"),
-        **_COMMON,
-    )
+CAN = TaskSpec(
+    name="Can",
+    env_entry_point="vita_bench.envs.robomimic.env:CanEnv",
+    expert_entry_point="vita_bench.envs.robomimic.expert:CanExpert",
+    max_episode_steps=200,
+    paper_demos=192,
+    scene_cameras=("frontview", "birdview", "agentview", "robot0_robotview", "robot0_eye_in_hand"),
+    **_COMMON,
 )
 
-SQUARE = register_task(
-    TaskSpec(
-        name="Square",
-        env_entry_point="vita_bench.envs.robomimic.env:SquareEnv",
-        expert_entry_point="vita_bench.envs.robomimic.expert:SquareExpert",
-        max_episode_steps=400,
-        paper_demos=175,
-        scene_cameras=("frontview", "birdview", "agentview", "sideview", "robot0_robotview", "robot0_eye_in_hand"),
-        **_COMMON,
-    )
+SQUARE = TaskSpec(
+    name="Square",
+    env_entry_point="vita_bench.envs.robomimic.env:SquareEnv",
+    expert_entry_point="vita_bench.envs.robomimic.expert:SquareExpert",
+    max_episode_steps=400,
+    paper_demos=175,
+    scene_cameras=("frontview", "birdview", "agentview", "sideview", "robot0_robotview", "robot0_eye_in_hand"),
+    **_COMMON,
 )

@@ -215,3 +215,17 @@ def import_sb3_model(model_path: str | Path, task: str, algo: str, obs_mode: str
     return Checkpoint(run=run, config=dataclasses.asdict(config), stats=stats, model=state,
                       step=max(1, int(model.num_timesteps)))
 
+
+def import_checkpoint(path, task: str, obs_mode: str | None, overrides: dict[str, str],
+                      statistics=None) -> Checkpoint:
+    """The ``sb3`` policy's :attr:`~vita_bench.policies.base.Policy.checkpoint_importer`:
+    ``vita-bench eval --policy sb3 --checkpoint model.zip``, the model file as a checkpoint.
+
+    ``--set algo=...`` names the algorithm (the rest of the config is read from the file);
+    ``statistics``: a VecNormalize file (default ``vecnormalize.pkl`` beside the model).
+    """
+    unknown = sorted(set(overrides) - {"algo"})
+    if unknown:
+        raise UsageError(f"--set {', '.join(unknown)}: an SB3 model's architecture is read from its file; "
+                         "only --set algo=ALGO is taken")
+    return import_sb3_model(path, task, overrides.get("algo", SB3Config.algo), obs_mode, statistics)

@@ -86,6 +86,7 @@ class SB3Policy(Policy):
     name = "sb3"
     config_class = SB3Config
     learns_from_demos = False
+    checkpoint_importer = "vita_bench.rl.sb3.importing:import_checkpoint"
     normalization = "min_max"
     horizon = 1
     n_action_steps = 1
@@ -147,22 +148,6 @@ class SB3Policy(Policy):
         if self.base is not None:
             action = self.base.apply(base_action, action, self.config.residual_scale)
         return action.unsqueeze(1)
-
-    @classmethod
-    def import_checkpoint(cls, path, task: str, obs_mode: str | None, overrides: dict[str, str],
-                          statistics=None):
-        """``vita-bench eval --policy sb3 --checkpoint model.zip``: the model file as a checkpoint.
-
-        ``--set algo=...`` names the algorithm (the rest of the config is read from the file);
-        ``statistics``: a VecNormalize file (default ``vecnormalize.pkl`` beside the model).
-        """
-        from vita_bench.rl.sb3.importing import import_sb3_model
-
-        unknown = sorted(set(overrides) - {"algo"})
-        if unknown:
-            raise UsageError(f"--set {', '.join(unknown)}: an SB3 model's architecture is read from its file; "
-                             "only --set algo=ALGO is taken")
-        return import_sb3_model(path, task, overrides.get("algo", SB3Config.algo), obs_mode, statistics)
 
     def compute_loss(self, batch):
         raise UsageError("the sb3 policy is not trained on demos: train it with `vita-bench rl` (or SB3 itself) "
