@@ -1,7 +1,8 @@
 """The application layer: from a run's identity to demos, a checkpoint and a results row.
 
-The command line parses flags into a :class:`RunSpec` (through :func:`plan_run`, which validates
-everything before any work starts) and an :class:`EvalProtocol`, resolves one
+The command line parses flags into a :class:`RunRequest` and plans it with :func:`plan` (through
+:func:`plan_run`, which validates everything before any work starts, and the recipe this machine
+takes, :mod:`vita_bench.recipes`) into a :class:`RunSpec`, and an :class:`EvalProtocol`; it resolves one
 :class:`~vita_bench.workspace.Workspace` (where demo stores, run directories and results live) and
 one :class:`Execution` (how the work runs, and where its lines are said), then calls
 
@@ -18,13 +19,14 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import torch
 
+from vita_bench import recipes
 from vita_bench.datasets import scripted
 from vita_bench.datasets.observation import check_obs_mode
 from vita_bench.datasets.store import EpisodeStore
@@ -94,9 +96,9 @@ def plan_run(
     check_obs_mode(obs_mode)
     policy_class = load_policy_class(policy)
     if not policy_class.learns_from_demos:
+        trainer_hint = f" or train one with `{policy_class.trained_by}`" if policy_class.trained_by else ""
         raise UsageError(f"policy {policy!r} is not trained on demos: evaluate a model file with "
-                         f"`vita-bench eval --policy {policy} --checkpoint FILE --task TASK`"
-                         + (" or train one with `vita-bench rl`" if policy == "sb3" else ""))
+                         f"`vita-bench eval --policy {policy} --checkpoint FILE --task TASK`" + trainer_hint)
     config_class = policy_class.config_class
     preset = canonical_preset(preset)
     config = build_config(config_class, preset, overrides)
@@ -121,6 +123,44 @@ def plan_run(
         demos=demos,
     )
     return PlannedRun(spec, config, store)
+
+
+@dataclass(frozen=True)
+class RunRequest:
+    """The flags that name a run, before they are checked: :func:`plan_run`'s arguments."""
+
+    task: str
+    policy: str
+    obs_mode: str = "image"
+    preset: str | None = None
+    overrides: Mapping[str, str] = field(default_factory=dict)
+    seed: int = 42
+    steps: int | None = None
+    batch_size: int | None = None
+    demo_episodes: int | None = None
+    demo_seed: int = 0
+    demos_path: str | Path | None = None
+
+
+def plan(request: RunRequest, workspace: Workspace, execution: Execution, choose_recipe: bool = True) -> PlannedRun:
+    """The run ``request`` names on this machine: image training without a preset on a CPU-only
+    device takes the CPU image recipe, saying why (:func:`vita_bench.recipes.plan_for_device`), unless
+    the run is already trained in its directory or ``choose_recipe`` is off (a torchrun rank: its
+    launcher chose and passed the preset)."""
+
+    def planned(preset: str | None) -> PlannedRun:
+        return plan_run(**{**dataclasses.asdict(request), "overrides": dict(request.overrides), "preset": preset})
+
+    def trained(run: PlannedRun) -> bool:
+        try:
+            return complete_checkpoint(run, workspace.run_directory(run.spec)) is not None
+        except UsageError:  # --run-dir holds another run: this one is not trained there
+            return False
+
+    if not choose_recipe:
+        return planned(request.preset)
+    return recipes.plan_for_device(planned, request.preset, request.obs_mode, execution.device, trained,
+                                   execution.say)
 
 
 # -- demos -------------------------------------------------------------------------------------
@@ -234,7 +274,7 @@ def imports_checkpoints(policy: str) -> bool:
 
 def import_checkpoint(policy: str, path: str | Path, task: str | None, obs_mode: str | None,
                       overrides: dict[str, str], workspace: Workspace, statistics: str | Path | None = None) -> Path:
-    """A foreign model file read by the policy's ``checkpoint_importer`` hook (e.g. ``sb3``'s), saved
+    """A foreign model file read by the policy's ``checkpoint_importer`` hook, saved
     as the ``last.pt`` of its run directory, which its identity (the file's hash) names."""
     hook = load_policy_class(policy).checkpoint_importer
     if hook is None:

@@ -7,21 +7,32 @@ here, and plans the run under the policy's ``cpu`` preset instead, which with im
 family's CPU image recipe (:data:`vita_bench.policies.config.CPU_IMAGE_RECIPE`, the family's
 ``cpu_image_size`` and ``cpu_image_steps``). ``--preset paper`` keeps the paper recipe, with the
 estimate printed first. A run whose checkpoint is already trained is used as it is.
+:func:`vita_bench.pipeline.plan` calls it for ``eval`` and ``train``.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from typing import Any, Protocol
 
 import numpy as np
 import torch
 
-from vita_bench.pipeline import PlannedRun, Say
 from vita_bench.policies.config import PAPER_PRESET
 from vita_bench.policies.registry import load_policy_class
 from vita_bench.policies.runner import build_runner, camera_size
+from vita_bench.runspec import RunSpec
 from vita_bench.threads import compute_threads
+
+Say = Callable[[str], None]
+
+
+class Planned(Protocol):
+    """A validated run (a :class:`vita_bench.pipeline.PlannedRun`): its identity and its policy config."""
+
+    spec: RunSpec
+    config: Any
 
 CPU_PRESET = "cpu"
 TIMED_BATCH = 8
@@ -64,7 +75,7 @@ def _timed_steps(runner, batch: int, steps: int, optimizer) -> float:
     return (time.perf_counter() - start) / steps
 
 
-def step_seconds(run: PlannedRun, device: torch.device, steps: int = 2, batch: int = TIMED_BATCH) -> float:
+def step_seconds(run: Planned, device: torch.device, steps: int = 2, batch: int = TIMED_BATCH) -> float:
     """Seconds one training step of ``run`` takes here: ``steps`` timed steps of random rows at
     batch 2 and at ``batch`` (at most the run's), extrapolated to the run's batch size."""
     large = min(batch, run.spec.batch_size)
@@ -86,7 +97,7 @@ def duration_text(seconds: float) -> str:
     return f"{seconds / 60:.0f} minutes"
 
 
-def _paper_cost(run: PlannedRun, device: torch.device) -> str:
+def _paper_cost(run: Planned, device: torch.device) -> str:
     seconds = step_seconds(run, device)
     h, w = camera_size(run.spec.task, run.config)
     return (f"the paper's image recipe ({run.spec.policy} on {run.spec.task}, {h}x{w} images, "
@@ -95,8 +106,8 @@ def _paper_cost(run: PlannedRun, device: torch.device) -> str:
             f"here ({seconds:.1f} s a step, from 2 timed steps each at batch 2 and {min(TIMED_BATCH, run.spec.batch_size)})")
 
 
-def plan_for_device(plan: Callable[[str | None], PlannedRun], preset: str | None, obs_mode: str,
-                    device: torch.device, trained: Callable[[PlannedRun], bool], say: Say = print) -> PlannedRun:
+def plan_for_device(plan: Callable[[str | None], Planned], preset: str | None, obs_mode: str,
+                    device: torch.device, trained: Callable[[Planned], bool], say: Say = print) -> Planned:
     """The run ``eval``/``train`` should use: ``plan(preset)``, except that image training without a
     preset on a CPU-only machine becomes ``plan("cpu")`` (when the policy has that preset), and says so.
 

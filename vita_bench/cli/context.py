@@ -25,28 +25,15 @@ def execution_from_args(args):
                      device=resolve_device(args.device), demo_workers=args.demo_workers, progress=not args.quiet)
 
 
-def plan_from_args(args, workspace: Workspace, device, choose_recipe: bool = True):
-    """The run the flags name; image training without a preset on a CPU-only ``device`` takes the
-    CPU image recipe and says so (:func:`vita_bench.recipes.plan_for_device`), unless
-    ``choose_recipe`` is off (a torchrun rank: its launcher chose and passed ``--preset``)."""
+def plan_from_args(args, workspace: Workspace, execution, choose_recipe: bool = True):
+    """The run the flags name on this machine (:func:`vita_bench.pipeline.plan`: it may take the CPU
+    image recipe), or exactly as named when ``choose_recipe`` is off (a torchrun rank)."""
     from vita_bench import pipeline
-    from vita_bench.recipes import plan_for_device
 
-    overrides = parse_overrides(args.set)
-
-    def plan(preset):
-        return pipeline.plan_run(args.task, args.policy, args.obs or "image", preset, overrides, args.seed,
-                                 args.steps, args.batch_size, args.demo_episodes, args.demo_seed, args.demos_path)
-
-    def trained(run) -> bool:
-        try:
-            return pipeline.complete_checkpoint(run, workspace.run_directory(run.spec)) is not None
-        except UsageError:  # --run-dir holds another run: this one is not trained there
-            return False
-
-    if not choose_recipe:
-        return plan(args.preset)
-    return plan_for_device(plan, args.preset, args.obs or "image", device, trained)
+    request = pipeline.RunRequest(args.task, args.policy, args.obs or "image", args.preset, parse_overrides(args.set),
+                                  args.seed, args.steps, args.batch_size, args.demo_episodes, args.demo_seed,
+                                  args.demos_path)
+    return pipeline.plan(request, workspace, execution, choose_recipe)
 
 
 def train_options_from_args(args):

@@ -54,7 +54,7 @@ def _checkpoint_to_evaluate(args, protocol, workspace, execution):
         return path, run
     if args.policy is None or args.task is None:
         raise UsageError("eval needs --policy and --task, or --checkpoint FILE")
-    run = plan_from_args(args, workspace, execution.device)
+    run = plan_from_args(args, workspace, execution)
     pipeline.ensure_checkpoint(run, workspace, train_options_from_args(args), execution)
     path = pipeline.checkpoint_of(workspace.run_directory(run.spec), protocol)
     print(f"evaluating {path} ({run.spec.describe()})")

@@ -30,7 +30,7 @@ def cmd_train(args) -> int:
     world = World.from_env()
     workspace = workspace_from_args(args)
     execution = execution_from_args(args)
-    run = plan_from_args(args, workspace, execution.device, choose_recipe=not world.distributed)
+    run = plan_from_args(args, workspace, execution, choose_recipe=not world.distributed)
     if args.nproc > 1:
         if world.distributed:
             raise UsageError("--nproc starts its own processes; under torchrun leave it out (torchrun's "

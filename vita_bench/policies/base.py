@@ -85,6 +85,9 @@ class Policy(nn.Module, ABC):
     learns_from_demos: ClassVar[bool] = True
     """False for a policy trained elsewhere (an SB3 agent imported from its file): ``train`` refuses
     it and never calls its :meth:`compute_loss`."""
+    trained_by: ClassVar[str | None] = None
+    """For a policy not trained on demos: the command that trains one (``vita-bench rl``), named in
+    the line that refuses to train it from demos."""
     checkpoint_importer: ClassVar[str | None] = None
     """Hook for model files of another library: ``"module:function"`` of a function
     ``(path, task, obs_mode, overrides, statistics) -> Checkpoint`` that reads such a file (SB3's

@@ -86,6 +86,7 @@ class SB3Policy(Policy):
     name = "sb3"
     config_class = SB3Config
     learns_from_demos = False
+    trained_by = "vita-bench rl"
     checkpoint_importer = "vita_bench.rl.sb3.importing:import_checkpoint"
     normalization = "min_max"
     horizon = 1
