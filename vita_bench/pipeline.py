@@ -1,11 +1,11 @@
 """The application layer: from a run's identity to demos, a checkpoint and a results row.
 
-The command line parses flags into a :class:`RunRequest` and plans it with :func:`plan` (through
-:func:`plan_run`, which validates everything before any work starts, and the recipe this machine
-takes, :mod:`vita_bench.recipes`) into a :class:`RunSpec`, and an :class:`EvalProtocol`; it resolves one
+The command line turns its flags into a :class:`RunRequest`, an :class:`EvalProtocol`, one
 :class:`~vita_bench.workspace.Workspace` (where demo stores, run directories and results live) and
 one :class:`Execution` (how the work runs, and where its lines are said), then calls
 
+- :func:`plan`: the run the request names on this machine (:func:`plan_run` validates every part of
+  it before any work starts; :mod:`vita_bench.recipes` picks the CPU image recipe where it applies);
 - :func:`ensure_demos`: the run's demo store, found or generated (:mod:`vita_bench.datasets.scripted`);
 - :func:`ensure_checkpoint`: the run's complete ``last.pt``, trained (or resumed) if missing;
 - :func:`evaluate`: a typed :class:`EvalResult` for a checkpoint under a protocol;
@@ -40,7 +40,7 @@ from vita_bench.policies.registry import load_policy_class
 from vita_bench.policies.runner import camera_size
 from vita_bench.runspec import DemoSpec, EvalProtocol, RunSpec
 from vita_bench.training import trainer
-from vita_bench.training.checkpoint import Checkpoint
+from vita_bench.training.checkpoint import Checkpoint, complete_checkpoint
 from vita_bench.training.trainer import PeriodicResult, TrainOptions, TrainResult
 from vita_bench.workspace import Workspace
 
@@ -153,7 +153,7 @@ def plan(request: RunRequest, workspace: Workspace, execution: Execution, choose
 
     def trained(run: PlannedRun) -> bool:
         try:
-            return complete_checkpoint(run, workspace.run_directory(run.spec)) is not None
+            return complete_checkpoint(run.spec, workspace.run_directory(run.spec)) is not None
         except UsageError:  # --run-dir holds another run: this one is not trained there
             return False
 
@@ -209,17 +209,6 @@ def periodic_evaluator(spec: RunSpec, options: TrainOptions, execution: Executio
     return evaluate_runner
 
 
-def complete_checkpoint(run: PlannedRun, directory: Path) -> Path | None:
-    """``directory/last.pt`` if it holds this run, fully trained; a foreign run there is refused."""
-    last = directory / "last.pt"
-    if not last.exists():
-        return None
-    ckpt = Checkpoint.load(last)
-    if ckpt.run != run.spec:
-        raise UsageError(run.spec.mismatch(ckpt.run, str(last)))
-    return last if ckpt.step >= run.spec.steps else None
-
-
 def train(run: PlannedRun, workspace: Workspace, options: TrainOptions, execution: Execution) -> TrainResult:
     """Train (or resume, or confirm complete) the run in its directory, generating its demos if needed."""
     directory = workspace.run_directory(run.spec)
@@ -247,7 +236,7 @@ def prepare_ranks(run: PlannedRun, nproc: int, workspace: Workspace, execution: 
 
     check_batch_size(run.spec.batch_size, nproc)
     directory = workspace.run_directory(run.spec)
-    complete_checkpoint(run, directory)  # another run's last.pt there is refused
+    complete_checkpoint(run.spec, directory)  # another run's last.pt there is refused
     with locked(check_writable(directory / "last.pt"), blocking=False):  # in use by another process: refused
         pass
     store = ensure_demos(run, workspace, execution)
@@ -259,7 +248,7 @@ def prepare_ranks(run: PlannedRun, nproc: int, workspace: Workspace, execution: 
 def ensure_checkpoint(run: PlannedRun, workspace: Workspace, options: TrainOptions, execution: Execution) -> Path:
     """The run's complete ``last.pt``; trains the run (saying so, with its budget) when it has none."""
     directory = workspace.run_directory(run.spec)
-    last = complete_checkpoint(run, directory)
+    last = complete_checkpoint(run.spec, directory)
     if last is not None:
         return last
     execution.say(f"run {run.spec.run_id} has no complete checkpoint under {directory}: training it for "

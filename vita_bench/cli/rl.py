@@ -24,13 +24,11 @@ def cmd_rl(args) -> int:
     run = plan_rl(args.task, args.algo, args.obs, args.seed, parse_overrides(args.set), args.residual_over)
     workspace = workspace_from_args(args)
     pipeline.check_results(workspace.results)
-    directory = workspace.run_directory(run.spec)
-    device = resolve_device(args.device)
-    result = train_rl(run, directory, device, progress=not args.quiet)
+    execution = pipeline.Execution(envs=args.envs, vectorization=args.vectorization,
+                                   device=resolve_device(args.device), progress=not args.quiet)
+    result = train_rl(run, workspace.run_directory(run.spec), execution.device, execution.progress, execution.say)
     if result.trained:
         print(f"trained {run.spec.steps} steps in {result.seconds:.0f} s; checkpoint {result.checkpoint}")
-    execution = pipeline.Execution(envs=args.envs, vectorization=args.vectorization, device=device,
-                                   progress=not args.quiet)
     evaluated = pipeline.evaluate(result.checkpoint, protocol, execution)
     path = pipeline.record(evaluated, workspace.results)
     print_row(evaluated.row)

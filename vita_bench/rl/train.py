@@ -39,7 +39,7 @@ from vita_bench.rl.sb3.configuration import SB3Config
 from vita_bench.rl.sb3.importing import VECNORMALIZE_FILE, import_sb3_model
 from vita_bench.rl.sb3.modeling import algorithm_class
 from vita_bench.runspec import RLSpec, RunSpec
-from vita_bench.training.checkpoint import Checkpoint
+from vita_bench.training.checkpoint import complete_checkpoint
 from vita_bench.wrappers import make_sb3_env
 
 MODEL_FILE = "model.zip"
@@ -150,23 +150,13 @@ def make_training_env(run: RLRun):
     return VecNormalize(venv, **kwargs)
 
 
-def complete_checkpoint(run: RLRun, directory: Path) -> Path | None:
-    last = directory / "last.pt"
-    if not last.exists():
-        return None
-    held = Checkpoint.load(last).run
-    if held != run.spec:
-        raise UsageError(run.spec.mismatch(held, str(last)))
-    return last
-
-
 def train_rl(run: RLRun, directory: str | Path, device: torch.device = torch.device("cpu"),
              progress: bool = True, say: Say = print) -> RLResult:
     """Train the run (or find it complete in ``directory``) and save it as model.zip + last.pt."""
     from stable_baselines3.common.logger import configure
 
     directory = Path(directory)
-    last = complete_checkpoint(run, directory)
+    last = complete_checkpoint(run.spec, directory)
     if last is not None:
         say(f"run {run.spec.run_id} is complete in {directory}: not retraining")
         return RLResult(last, False, 0.0)

@@ -143,6 +143,19 @@ class Checkpoint:
         return runner.eval()
 
 
+def complete_checkpoint(spec: RunSpec, directory: str | Path) -> Path | None:
+    """``directory/last.pt`` if it holds the run ``spec`` trained to its budget (``spec.steps``), for
+    imitation and RL runs alike; ``None`` when there is none yet or it stopped short (it is resumed);
+    a checkpoint of another run there is refused in one line."""
+    last = Path(directory) / "last.pt"
+    if not last.exists():
+        return None
+    held = Checkpoint.load(last)
+    if held.run != spec:
+        raise UsageError(spec.mismatch(held.run, str(last)))
+    return last if held.step >= spec.steps else None
+
+
 def config_from_dict(config_class: type, values: dict, where: str = "checkpoint"):
     """The config dataclass from a checkpoint's dict (tuples were saved as lists)."""
     fields = {f.name for f in dataclasses.fields(config_class)}
