@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from vita_bench.argtypes import camera_list
 from vita_bench.cli.context import video_request_from_args
 from vita_bench.cli.options import (
     DEFAULT_DATA,
     DEFAULT_DEMO_WORKERS,
     add_video_args,
+    camera_list,
     positive_int,
     seed_int,
     task_name,
@@ -16,15 +16,15 @@ from vita_bench.cli.options import (
 
 
 def cmd_demos(args) -> int:
+    from vita_bench.datasets.scripted import make_demos
     from vita_bench.envs import get_task
-    from vita_bench.pipeline import Execution, make_demos
     from vita_bench.runspec import DemoSpec
 
     demos = DemoSpec(episodes=args.episodes or get_task(args.task).paper_demos, seed=args.seed,
                      images=not args.no_images)
-    execution = Execution(demo_workers=args.workers, progress=not args.quiet)
     videos = video_request_from_args(args)
-    path = make_demos(args.task, demos, args.data, execution, print, args.out, cameras=args.cameras)
+    path = make_demos(args.task, demos, args.data, args.out, cameras=args.cameras, workers=args.workers,
+                      progress=not args.quiet)
     print(f"wrote {demos.episodes} episodes to {path}")
     if videos is not None:
         from vita_bench.pipeline import demo_videos
@@ -46,7 +46,7 @@ def register(sub) -> None:
     p.add_argument("--no-images", action="store_true", help="skip camera images (state-only training)")
     p.add_argument("--cameras", type=camera_list, default=None, metavar="all|NAME,...",
                    help="also store these cameras' images as data/img_<camera> at the task's image size "
-                        "(`all`: every camera of the task, listed in the README's Demonstration store section; "
+                        "(`all`: every camera of the task, listed in docs/data-formats.md; "
                         "default: none, only the policy's camera, as data/img)")
     p.add_argument("--workers", type=positive_int, default=DEFAULT_DEMO_WORKERS,
                    help="expert processes; the store does not depend on it "

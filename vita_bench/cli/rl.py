@@ -2,31 +2,35 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-
-from vita_bench.cli.context import print_row
-from vita_bench.cli.options import DEFAULT_RESULTS, DEFAULT_RUNS, add_rollout_args, positive_int, seed_int, task_name
+from vita_bench.cli.context import print_row, workspace_from_args
+from vita_bench.cli.options import (
+    DEFAULT_RESULTS,
+    DEFAULT_RUNS,
+    add_rollout_args,
+    parse_overrides,
+    positive_int,
+    seed_int,
+    task_name,
+)
 
 
 def cmd_rl(args) -> int:
     from vita_bench import pipeline
-    from vita_bench.policies.config import parse_overrides
     from vita_bench.policies.runner import resolve_device
     from vita_bench.rl.train import plan_rl, train_rl
     from vita_bench.runspec import EvalProtocol
 
     protocol = EvalProtocol(episodes=args.episodes, eval_seed=args.eval_seed, checkpoint="last")
     run = plan_rl(args.task, args.algo, args.obs, args.seed, parse_overrides(args.set), args.residual_over)
-    pipeline.check_results(args.results)
-    directory = Path(args.run_dir) if args.run_dir else pipeline.run_dir(run.spec, args.runs)
-    device = resolve_device(args.device)
-    result = train_rl(run, directory, device, progress=not args.quiet)
+    workspace = workspace_from_args(args)
+    pipeline.check_results(workspace.results)
+    execution = pipeline.Execution(envs=args.envs, vectorization=args.vectorization,
+                                   device=resolve_device(args.device), progress=not args.quiet)
+    result = train_rl(run, workspace.run_directory(run.spec), execution.device, execution.progress, execution.say)
     if result.trained:
         print(f"trained {run.spec.steps} steps in {result.seconds:.0f} s; checkpoint {result.checkpoint}")
-    execution = pipeline.Execution(envs=args.envs, vectorization=args.vectorization, device=device,
-                                   progress=not args.quiet)
     evaluated = pipeline.evaluate(result.checkpoint, protocol, execution)
-    path = pipeline.record(evaluated, args.results)
+    path = pipeline.record(evaluated, workspace.results)
     print_row(evaluated.row)
     print(f"appended to {path}")
     return 0
