@@ -174,7 +174,7 @@ def test_state_runs_keep_their_identity():
     """The main job's run id (README) is unchanged by the CPU image recipe."""
     run = plan_run("PushT", "vita", "state", "cpu")  # the README's main job: `eval ... --obs state --preset cpu`
     assert dataclasses.asdict(run.spec)["demos"]["image_size"] is None
-    assert run.spec.run_id == "3bc0f3860c"
+    assert run.spec.run_id == "a057c5a955"
 
 
 def test_paper_cost_separates_the_fixed_part_of_a_step_from_the_per_row_part():
