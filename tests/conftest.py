@@ -1,46 +1,28 @@
-"""Shared fixtures: a tiny PushT episode store built from seeded random-walk rollouts."""
+"""Shared fixtures (a tiny PushT episode store, a tiny trained VITA, a fresh working directory) and
+the settings every test process runs under.
+
+The suite runs on pytest-xdist workers (README: ``-n 2 --dist loadgroup``): every fixture writes
+under pytest's per-worker temporary directories, never the checkout or the home directory.
+Session-scoped fixtures are built once per worker.
+"""
 
 from __future__ import annotations
 
 import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# One thread per worker process (and for the processes tests start): two workers on a 2-core machine
+# would otherwise each run torch's default of one thread per core and fight for them.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import gymnasium as gym
-import numpy as np
-import pytest
-import torch
+import pytest  # noqa: E402
+import torch  # noqa: E402
+from helpers.cli import vita_state  # noqa: E402
+from helpers.stores import random_walk_store  # noqa: E402
 
-import vita_bench  # noqa: F401  (registers the tasks)
-from vita_bench.datasets.demos import LOWDIM_KEYS
-from vita_bench.datasets.normalization import compute_stats
-from vita_bench.datasets.store import EpisodeStore
+from vita_bench.cli import main  # noqa: E402
 
 torch.set_num_threads(1)
-
-
-def random_walk_store(n_episodes: int = 3, steps: int = 30, seed: int = 0) -> EpisodeStore:
-    """PushT episodes whose actions are a smooth random walk: enough to exercise the pipeline."""
-    env = gym.make("vita_bench/PushT-v0")
-    rng = np.random.default_rng(seed)
-    episodes = []
-    for k in range(n_episodes):
-        obs, info = env.reset(seed=seed + k)
-        target = obs["agent_pos"].copy()
-        ep = {key: [] for key in ("img", *LOWDIM_KEYS, "state")}
-        for _ in range(steps):
-            target = np.clip(target + rng.normal(0, 10, 2), 0, 512).astype(np.float32)
-            ep["img"].append(obs["pixels"]["top"])
-            ep["agent_pos"].append(obs["agent_pos"])
-            ep["environment_state"].append(obs["environment_state"])
-            ep["state"].append(info["state"])
-            ep["action"].append(target)
-            obs, _, _, _, info = env.step(target)
-        episodes.append({k: np.asarray(v) for k, v in ep.items()})
-    env.close()
-    store = EpisodeStore.from_episodes(episodes, {"task": "PushT"})
-    store.attrs["stats"] = compute_stats(store.data, LOWDIM_KEYS)
-    return store
 
 
 @pytest.fixture
@@ -55,3 +37,14 @@ def pusht_store_path(tmp_path_factory):
     path = tmp_path_factory.mktemp("demos") / "demos.zarr"
     random_walk_store().save(path)
     return path
+
+
+@pytest.fixture(scope="session")
+def vita_checkpoint(tmp_path_factory, pusht_store_path):
+    """``last.pt`` of the tiny state-PushT VITA of ``vita_state``, trained 2 steps on ``pusht_store_path``.
+
+    Shared: tests read it (or copy it) and never write next to it."""
+    runs = tmp_path_factory.mktemp("runs")
+    assert main(["train", *vita_state(pusht_store_path, 2), "--runs", str(runs), "--eval-every", "0"]) == 0
+    (last,) = runs.glob("PushT/vita-*/last.pt")
+    return last

@@ -2,7 +2,7 @@
 
 import pytest
 import torch
-from policy_helpers import PAPER_SPEC, STATE_SPEC, checkpoint_round_trip, cli_train_and_eval, fit, same_actions
+from helpers.policy import PAPER_SPEC, STATE_SPEC, checkpoint_round_trip, cli_train_and_eval, fit, same_actions
 
 from vita_bench.policies.act import ACTConfig, ACTPolicy
 from vita_bench.policies.base import PolicySpec

@@ -5,7 +5,7 @@ import dataclasses
 
 import pandas as pd
 import pytest
-from cli_helpers import one_error_line
+from helpers.cli import one_error_line
 from torch import nn
 
 from vita_bench.cli import main

@@ -3,7 +3,7 @@
 import pandas as pd
 import pytest
 import torch
-from cli_helpers import vita_state
+from helpers.cli import vita_state
 
 from vita_bench.cli import main
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 
 import pytest
-from cli_helpers import one_error_line
+from helpers.cli import one_error_line
 
 from vita_bench import __version__
 from vita_bench.cli import HelpFormatter, build_parser, main, show_policy

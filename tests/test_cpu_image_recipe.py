@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
-from policy_contract import STATS
+from helpers.policy_contract import STATS
 
 import vita_bench
 from vita_bench.cli import main

@@ -1,3 +1,6 @@
+"""Episode stores (round trip, bad files, the DP replay-buffer layout), the window sampler, the
+normalizer, and scripted demos that depend on episode seeds only."""
+
 import numpy as np
 import pytest
 import torch

@@ -1,6 +1,6 @@
 """Data-parallel training in real gloo processes on the CPU: two launches of two ranks each.
 
-``ddp_runs`` starts ``tests/ddp_worker.py`` under torchrun (its runs are listed there); the resume
+``ddp_runs`` starts ``tests/helpers/ddp_worker.py`` under torchrun (its runs are listed there); the resume
 test then goes through ``vita-bench train --nproc 2``.
 """
 
@@ -16,8 +16,8 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
-from cli_helpers import one_error_line, vita_state
-from ddp_worker import EXACT, POLICIES
+from helpers.cli import one_error_line, vita_state
+from helpers.ddp_worker import EXACT, POLICIES
 
 from vita_bench.cli import main
 from vita_bench.training import trainer
@@ -35,9 +35,11 @@ noise: with VITA's flow matching term the ranks draw other flow times than one p
 @pytest.fixture(scope="module")
 def ddp_runs(pusht_store_path, tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("ddp")
-    worker = Path(__file__).with_name("ddp_worker.py")
+    tests = str(Path(__file__).parent)  # where the helpers package is, for the ranks' imports
+    path = os.pathsep.join(filter(None, [tests, os.environ.get("PYTHONPATH")]))
     done = subprocess.run([sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc_per_node", "2",
-                           str(worker), str(pusht_store_path), str(out)], env={**os.environ, "OMP_NUM_THREADS": "1"},
+                           "-m", "helpers.ddp_worker", str(pusht_store_path), str(out)],
+                          env={**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": path},
                           capture_output=True, text=True, timeout=600)
     # The worker's last run dies on purpose after its step-2 checkpoint; everything before it completed.
     assert done.returncode != 0 and (out / "split" / "last.pt").exists(), done.stderr[-4000:]

@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import numpy as np
-from cli_helpers import one_error_line, vita_state
+from helpers.cli import one_error_line, vita_state
 
 from vita_bench.cli import main
 from vita_bench.datasets.sampler import WindowSampler

@@ -1,3 +1,6 @@
+"""Evaluation: the Wilson interval, CPU peak memory, latency and parameter counts, seeded rollouts
+and the progress bar."""
+
 import numpy as np
 import pytest
 import torch

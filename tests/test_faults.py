@@ -21,7 +21,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import torch
-from cli_helpers import TINY, one_error_line, vita_state
+from helpers.cli import TINY, one_error_line, vita_state
 
 from vita_bench.cli import main
 from vita_bench.leaderboard.results import append_result, episodes_path

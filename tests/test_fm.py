@@ -2,7 +2,7 @@
 
 import pytest
 import torch
-from policy_helpers import (
+from helpers.policy import (
     IMAGE_SPEC,
     PAPER_SPEC,
     STATE_SPEC,

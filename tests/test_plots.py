@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from cli_helpers import one_error_line
+from helpers.cli import one_error_line
 from PIL import Image
 
 from vita_bench.cli import main

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
-from policy_contract import OBS_MODES, REFERENCES, actions, build, loss, observations, round_trip
+from helpers.policy_contract import OBS_MODES, REFERENCES, actions, build, loss, observations, round_trip
 
 from vita_bench.policies.registry import discover
 

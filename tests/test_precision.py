@@ -7,8 +7,8 @@ import copy
 import numpy as np
 import pytest
 import torch
-from cli_helpers import one_error_line, vita_state
-from policy_helpers import IMAGE_SPEC
+from helpers.cli import one_error_line, vita_state
+from helpers.policy import IMAGE_SPEC
 
 from vita_bench import load_policy
 from vita_bench.cli import main

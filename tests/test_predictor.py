@@ -3,22 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
-from cli_helpers import vita_state
 from stable_baselines3.common.evaluation import evaluate_policy
 from stable_baselines3.common.monitor import Monitor
 
 import vita_bench
-from vita_bench.cli import main
 from vita_bench.envs import make_env
 from vita_bench.wrappers import make_sb3_env
-
-
-@pytest.fixture(scope="module")
-def vita_checkpoint(tmp_path_factory, pusht_store_path):
-    runs = tmp_path_factory.mktemp("runs")
-    assert main(["train", *vita_state(pusht_store_path, 2), "--runs", str(runs), "--eval-every", "0"]) == 0
-    return next(runs.glob("PushT/*/last.pt"))
 
 
 def test_queue_executes_each_chunk_for_n_action_steps(vita_checkpoint):

@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pandas as pd
 import pytest
-from cli_helpers import one_error_line
+from helpers.cli import one_error_line
 
 from vita_bench.cli import main
 from vita_bench.envs.dense_rewards import SuccessHold

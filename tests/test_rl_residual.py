@@ -8,7 +8,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import torch
-from cli_helpers import one_error_line, vita_state
+from helpers.cli import one_error_line
 
 import vita_bench
 from vita_bench.cli import main
@@ -24,27 +24,20 @@ TINY_SAC = ["--set", "n_timesteps=64", "--set", "learning_starts=32", "--set", "
 
 
 @pytest.fixture(scope="module")
-def base_checkpoint(tmp_path_factory, pusht_store_path):
-    runs = tmp_path_factory.mktemp("runs")
-    assert main(["train", *vita_state(pusht_store_path, 2), "--runs", str(runs), "--eval-every", "0"]) == 0
-    return next(runs.glob("PushT/vita-*/last.pt"))
-
-
-@pytest.fixture(scope="module")
-def residual_run(tmp_path_factory, base_checkpoint):
+def residual_run(tmp_path_factory, vita_checkpoint):
     """A residual SAC trained 64 steps over the base, its directory and results store."""
     root = tmp_path_factory.mktemp("residual")
     results = root / "results.csv"
-    assert main(["rl", "--algo", "sac", "--task", "PushT", "--residual-over", str(base_checkpoint), *TINY_SAC,
+    assert main(["rl", "--algo", "sac", "--task", "PushT", "--residual-over", str(vita_checkpoint), *TINY_SAC,
                  "--runs", str(root / "runs"), "--results", str(results), *QUICK]) == 0
     return next((root / "runs").glob("PushT/sb3-sac-residual-state-seed0-*")), results
 
 
-def test_residual_sac_trains_saves_and_evaluates_naming_its_base(residual_run, base_checkpoint, capsys):
+def test_residual_sac_trains_saves_and_evaluates_naming_its_base(residual_run, vita_checkpoint, capsys):
     directory, results = residual_run
     assert {p.name for p in directory.iterdir()} >= {"model.zip", "progress.csv", "last.pt"}
     assert not (directory / "vecnormalize.pkl").exists()  # the base normalizes the residual's input
-    base = Checkpoint.load(base_checkpoint).run
+    base = Checkpoint.load(vita_checkpoint).run
     ckpt = Checkpoint.load(directory / "last.pt")
     rl = ckpt.run.rl
     assert (rl.source, rl.base_policy, rl.base_run_id) == ("residual", "vita", base.run_id)
@@ -85,13 +78,13 @@ def logged(predict, logs: list):
     return run
 
 
-def test_a_zero_scale_residual_acts_exactly_as_its_base(residual_run, base_checkpoint, tmp_path):
+def test_a_zero_scale_residual_acts_exactly_as_its_base(residual_run, vita_checkpoint, tmp_path):
     """Scale 0: the base's very actions, for any worker count, in evaluation, in the training
     environment and through load_policy (the base's queue and noise run as at evaluation)."""
     ckpt = Checkpoint.load(residual_run[0] / "last.pt")
     ckpt.config = {**ckpt.config, "residual_scale": 0.0}
     residual = ckpt.build_runner()
-    base = Checkpoint.load(base_checkpoint).build_runner()
+    base = Checkpoint.load(vita_checkpoint).build_runner()
     seed, episodes, alone, corrected = 11, 2, [], []
     result = run_episodes(logged(base.predict_actions, alone), "PushT", "state", episodes, seed, 1, "sync",
                           progress=False)
@@ -101,7 +94,7 @@ def test_a_zero_scale_residual_acts_exactly_as_its_base(residual_run, base_check
     for k, length in enumerate(result.lengths):  # the base's last chunk may reach past the episode's end
         assert len(corrected[k]) == length and np.array_equal(np.stack(corrected[k]), np.stack(alone[k][:length]))
     env = ExecutedActions(make_env("PushT", render_pixels=False))
-    training = ResidualEnv(env, load_base(base_checkpoint, "PushT", "state").residual_base(), scale=0.0)
+    training = ResidualEnv(env, load_base(vita_checkpoint, "PushT", "state").residual_base(), scale=0.0)
     training.reset(seed=seed)
     rng = np.random.default_rng(0)
     for _ in range(3 * base.spec.n_action_steps):
@@ -110,7 +103,7 @@ def test_a_zero_scale_residual_acts_exactly_as_its_base(residual_run, base_check
     # vita_bench.load_policy keeps the base's queue in its per-environment episode memory too
     zero = ckpt.save(tmp_path / "zero.pt")
     sequences = []
-    for path in (base_checkpoint, zero):
+    for path in (vita_checkpoint, zero):
         policy, env = vita_bench.load_policy(path), make_env("PushT", render_pixels=False)
         obs, _ = env.reset(seed=seed)
         torch.manual_seed(0)  # load_policy draws inference noise from torch's global generator
@@ -141,10 +134,10 @@ def test_a_bad_base_is_one_line(workdir, capsys, content):
     assert "--residual-over: checkpoint" in one_error_line(capsys)
 
 
-def test_residual_input_errors_are_one_line(workdir, capsys, residual_run, base_checkpoint):
+def test_residual_input_errors_are_one_line(workdir, capsys, residual_run, vita_checkpoint):
     assert main(["rl", "--algo", "sac", "--task", "PushT", "--set", "residual_scale=0.2", *QUICK]) == 2
     assert "give --residual-over" in one_error_line(capsys)
-    assert main(["rl", "--algo", "sac", "--task", "CloseBox", "--residual-over", str(base_checkpoint), *QUICK]) == 2
+    assert main(["rl", "--algo", "sac", "--task", "CloseBox", "--residual-over", str(vita_checkpoint), *QUICK]) == 2
     assert "is a PushT policy" in one_error_line(capsys)
     assert main(["rl", "--algo", "sac", "--task", "PushT", "--residual-over",
                  str(residual_run[0] / "last.pt"), *QUICK]) == 2

@@ -7,7 +7,7 @@ import json
 import h5py
 import numpy as np
 import pytest
-from cli_helpers import TINY, one_error_line
+from helpers.cli import TINY, one_error_line
 
 from vita_bench.cli import main
 from vita_bench.datasets.robomimic_hdf5 import AGENT_POS_PARTS, export_robomimic, import_robomimic

@@ -8,8 +8,8 @@ import re
 import pandas as pd
 import pytest
 import torch
-from cli_helpers import TINY, one_error_line, vita_state
-from conftest import random_walk_store
+from helpers.cli import TINY, one_error_line, vita_state
+from helpers.stores import random_walk_store
 
 from vita_bench import pipeline
 from vita_bench.cli import main

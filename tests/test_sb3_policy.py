@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 import pytest
-from cli_helpers import one_error_line
-from sb3_helpers import tiny_model
+from helpers.cli import one_error_line
+from helpers.sb3 import tiny_model
 
 from vita_bench.cli import main
 from vita_bench.datasets.observation import policy_observation

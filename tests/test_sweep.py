@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pandas as pd
 import pytest
-from cli_helpers import TINY, one_error_line
+from helpers.cli import TINY, one_error_line
 
 from vita_bench.cli import main
 from vita_bench.errors import UsageError

@@ -6,7 +6,7 @@ import importlib.util
 import json
 
 import pandas as pd
-from cli_helpers import one_error_line, vita_state
+from helpers.cli import one_error_line, vita_state
 
 from vita_bench.cli import main
 from vita_bench.training.log import TrainLog

@@ -1,3 +1,5 @@
+"""Training pieces: the EMA warm-up and average, and the warm-up cosine learning-rate schedule."""
+
 import torch
 
 from vita_bench.training.ema import EMA

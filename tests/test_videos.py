@@ -8,7 +8,7 @@ import av
 import numpy as np
 import pandas as pd
 import pytest
-from cli_helpers import vita_state
+from helpers.cli import vita_state
 
 from vita_bench.cli import main
 from vita_bench.evaluation.video import VideoRequest, make_video_env

@@ -4,7 +4,7 @@ import dataclasses
 
 import pytest
 import torch
-from policy_helpers import IMAGE_SPEC, PAPER_SPEC, STATE_SPEC, count_params, fit, state_batch
+from helpers.policy import IMAGE_SPEC, PAPER_SPEC, STATE_SPEC, count_params, fit, state_batch
 
 from vita_bench.policies.vita import VITAConfig, VITAPolicy
 

@@ -1,7 +1,7 @@
 """VITA's grid variant: 10 x 512 tokens as the flow source, transformer flow net, token latent actions."""
 
 import torch
-from policy_helpers import (
+from helpers.policy import (
     IMAGE_SPEC,
     PAPER_SPEC,
     STATE_SPEC,

@@ -1,6 +1,6 @@
 """One rank of the 2-process runs of ``tests/test_ddp.py`` (started with torchrun's environment).
 
-``python tests/ddp_worker.py STORE OUT`` trains, through ``vita_bench.cli.main``, in OUT:
+``python -m helpers.ddp_worker STORE OUT`` (with tests/ on the path) trains, through ``vita_bench.cli.main``, in OUT:
 
 - ``exact``: a tiny state VITA whose loss draws no noise (``EXACT``), 4 steps, a log row per step;
 - ``fm``, ``dp``, ``act``: each built-in besides VITA, 2 steps;
@@ -14,8 +14,7 @@ from __future__ import annotations
 import os
 import sys
 
-from cli_helpers import vita_state
-
+from helpers.cli import vita_state
 from vita_bench.cli import main
 from vita_bench.training import trainer
 

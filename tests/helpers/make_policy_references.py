@@ -3,7 +3,7 @@
 Run after a deliberate numerical change (new initialization, another solver), from the repository
 root, and commit the file with the change that explains it:
 
-    OMP_NUM_THREADS=1 PYTHONPATH=. python tests/make_policy_references.py
+    OMP_NUM_THREADS=1 PYTHONPATH=. python tests/helpers/make_policy_references.py
 """
 
 from __future__ import annotations
@@ -14,10 +14,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-sys.path.insert(0, str(Path(__file__).parent))
+sys.path.insert(0, str(Path(__file__).parents[1]))  # tests/, where the helpers package is
 
-from policy_contract import OBS_MODES, REFERENCES, reference_outputs  # noqa: E402
-
+from helpers.policy_contract import OBS_MODES, REFERENCES, reference_outputs  # noqa: E402
 from vita_bench.policies.registry import discover  # noqa: E402
 
 

@@ -1,6 +1,6 @@
 """The contract every registered policy keeps, on tiny PushT policies (state and 96x96 image).
 
-Shared by ``tests/test_policy_contract.py`` and ``tests/make_policy_references.py``: the same
+Shared by ``tests/test_policy_contract.py`` and ``tests/helpers/make_policy_references.py``: the same
 builds, observations and seeds give the reference outputs and the outputs checked against them.
 """
 
@@ -23,7 +23,7 @@ from vita_bench.training.checkpoint import Checkpoint
 TASK = "PushT"
 OBS_MODES = ("state", "image")
 BATCH = 2
-REFERENCES = Path(__file__).parent / "data" / "policy_reference.npz"
+REFERENCES = Path(__file__).parents[1] / "data" / "policy_reference.npz"
 
 TINY = {
     "vita": {"latent_dim": "32", "flow_layers": "1", "decoder_blocks": "1", "encoder_layers": "2",

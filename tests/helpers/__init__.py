@@ -1,0 +1,1 @@
+"""Code the tests share (no tests here): tiny runs, policies, stores and SB3 models, the DDP worker."""
