@@ -23,6 +23,10 @@ from vita_bench.cli import main
 from vita_bench.training import trainer
 from vita_bench.training.checkpoint import Checkpoint
 
+# One worker runs the module: its tests share one torchrun launch (ddp_runs), and two ranks beside
+# another worker's two would be four processes on two cores.
+pytestmark = pytest.mark.xdist_group("ddp")
+
 NO_EVAL = ["--eval-every", "0", "--device", "cpu"]
 
 LOSS_RTOL = 1e-5

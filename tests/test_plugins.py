@@ -45,6 +45,8 @@ def site(tmp_path_factory):
     return target
 
 
+# xdist_group: one worker pip-installs the example for both tests
+@pytest.mark.xdist_group("plugin_site")
 def test_policies_lists_the_plugin_and_names_the_broken_one(site, tmp_path):
     out = cli("policies", env_path=site, cwd=tmp_path)
     assert out.returncode == 0, out.stderr
@@ -55,6 +57,7 @@ def test_policies_lists_the_plugin_and_names_the_broken_one(site, tmp_path):
     assert failed.returncode != 0 and failed.stderr.count("\n") == 1 and "broken on purpose" in failed.stderr
 
 
+@pytest.mark.xdist_group("plugin_site")
 def test_example_plugin_trains_and_evaluates_through_the_entry_point(site, tmp_path, pusht_store_path):
     common = ["--policy", "mlp_bc", "--task", "PushT", "--obs", "state", "--preset", "cpu",
               "--demos-path", str(pusht_store_path), "--steps", "3", "--batch-size", "8", "--quiet"]

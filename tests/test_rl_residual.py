@@ -33,6 +33,8 @@ def residual_run(tmp_path_factory, vita_checkpoint):
     return next((root / "runs").glob("PushT/sb3-sac-residual-state-seed0-*")), results
 
 
+# xdist_group: one worker trains the residual SAC of residual_run for these tests
+@pytest.mark.xdist_group("residual_run")
 def test_residual_sac_trains_saves_and_evaluates_naming_its_base(residual_run, vita_checkpoint, capsys):
     directory, results = residual_run
     assert {p.name for p in directory.iterdir()} >= {"model.zip", "progress.csv", "last.pt"}
@@ -78,6 +80,7 @@ def logged(predict, logs: list):
     return run
 
 
+@pytest.mark.xdist_group("residual_run")
 def test_a_zero_scale_residual_acts_exactly_as_its_base(residual_run, vita_checkpoint, tmp_path):
     """Scale 0: the base's very actions, for any worker count, in evaluation, in the training
     environment and through load_policy (the base's queue and noise run as at evaluation)."""
@@ -115,6 +118,7 @@ def test_a_zero_scale_residual_acts_exactly_as_its_base(residual_run, vita_check
     assert np.array_equal(*sequences)
 
 
+@pytest.mark.xdist_group("residual_run")
 def test_a_residual_moves_the_action_by_at_most_its_scale_within_the_bounds(residual_run):
     base = Checkpoint.load(residual_run[0] / "last.pt").build_runner().policy.base
     low, high = base.low, base.high
@@ -134,6 +138,7 @@ def test_a_bad_base_is_one_line(workdir, capsys, content):
     assert "--residual-over: checkpoint" in one_error_line(capsys)
 
 
+@pytest.mark.xdist_group("residual_run")
 def test_residual_input_errors_are_one_line(workdir, capsys, residual_run, vita_checkpoint):
     assert main(["rl", "--algo", "sac", "--task", "PushT", "--set", "residual_scale=0.2", *QUICK]) == 2
     assert "give --residual-over" in one_error_line(capsys)

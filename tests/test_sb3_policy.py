@@ -47,6 +47,8 @@ def batched(obs: dict) -> dict:
     return {k: batched(v) if isinstance(v, dict) else v[None] for k, v in obs.items()}
 
 
+# xdist_group: one worker trains the PPO of ppo_dir for these tests
+@pytest.mark.xdist_group("sb3_ppo_dir")
 def test_sb3_model_gets_a_results_row_and_a_leaderboard_row(workdir, ppo_dir, capsys):
     args = ["eval", "--policy", "sb3", "--set", "algo=ppo", "--checkpoint", str(ppo_dir / "model.zip"),
             "--task", "PushT", *QUICK_EVAL]
@@ -64,6 +66,7 @@ def test_sb3_model_gets_a_results_row_and_a_leaderboard_row(workdir, ppo_dir, ca
     assert board.policy.tolist() == ["sb3"] and board.origin.tolist() == ["ppo-imported"]
 
 
+@pytest.mark.xdist_group("sb3_ppo_dir")
 @pytest.mark.parametrize("extra, message", [
     (["--set", "algo=sac"], "is not a Stable-Baselines3 sac model"),
     (["--set", "net_arch=[8]"], "only --set algo=ALGO is taken"),

@@ -64,6 +64,8 @@ def test_state_only_and_256_images():
         e.close()
 
 
+# xdist_group: one worker builds the CloseBox env for these tests
+@pytest.mark.xdist_group("closebox_env")
 def test_success_rule_on_lid_angle(env):
     env.reset(seed=0)
     assert not env.check_success()  # starts open
@@ -78,6 +80,7 @@ def test_success_rule_on_lid_angle(env):
     assert env.observe()["environment_state"][0] == pytest.approx(1.0)
 
 
+@pytest.mark.xdist_group("closebox_env")
 def test_closed_lid_lies_on_the_box(env):
     env.reset(seed=1)
     env.set_lid_angle(0.0)
@@ -86,6 +89,7 @@ def test_closed_lid_lies_on_the_box(env):
     assert flap[2] == pytest.approx(box_top + 0.004, abs=2e-3)
 
 
+@pytest.mark.xdist_group("closebox_env")
 def test_seeding(env):
     a, _ = env.reset(seed=5)
     b, _ = env.reset(seed=6)
@@ -97,6 +101,7 @@ def test_seeding(env):
     assert 1.2 <= min(lid) and max(lid) <= 1.9
 
 
+@pytest.mark.xdist_group("closebox_env")
 def test_absolute_joint_targets(env):
     obs, _ = env.reset(seed=2)
     target = obs["agent_pos"].copy()
@@ -141,6 +146,7 @@ def test_image_is_upright():
         e.close()
 
 
+@pytest.mark.xdist_group("closebox_env")
 def test_open_lid_stays_open_untouched(env):
     """Friction in the hinge holds the lid: the task is not solved by waiting."""
     for seed in range(3):

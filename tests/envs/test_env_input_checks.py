@@ -25,6 +25,8 @@ import vita_bench  # noqa: E402,F401
 from vita_bench.envs.registry import get_task  # noqa: E402
 from vita_bench.envs.validation import check_action, check_scalar, check_vector  # noqa: E402
 
+pytestmark = pytest.mark.xdist_group("env_input_checks")  # one worker builds each task's env once (envs_by_name)
+
 AV_ALOHA = ["CubeTransfer", "ThreadNeedle", "SlotInsertion", "HookPackage", "PourTestTube"]
 TASKS = ["PushT", *AV_ALOHA, "Can", "CloseBox"]
 MUJOCO_TASKS = ["CubeTransfer", "Can", "CloseBox"]

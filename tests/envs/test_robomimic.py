@@ -80,12 +80,15 @@ def test_no_robosuite_log_spam(caplog, monkeypatch):
     assert not [r for r in caplog.records if r.name.startswith("robosuite")]
 
 
+# xdist_group: one worker builds the Can and Square envs for these tests
+@pytest.mark.xdist_group("robomimic_envs")
 def test_state_only_has_no_pixels(can_env):
     obs, _ = can_env.reset(seed=0)
     assert set(obs) == {"agent_pos", "environment_state"}
     assert can_env._renderer is None
 
 
+@pytest.mark.xdist_group("robomimic_envs")
 def test_agent_pos_layout(can_env):
     obs, _ = can_env.reset(seed=0)
     raw = can_env._last_raw
@@ -99,6 +102,7 @@ def test_agent_pos_layout(can_env):
     assert raw["robot0_proprio-state"].shape == (AGENT_POS_DIM + 7,)
 
 
+@pytest.mark.xdist_group("robomimic_envs")
 def test_seed_reproduces_placement(can_env, square_env):
     for env in (can_env, square_env):
         a, _ = env.reset(seed=11)
@@ -113,12 +117,14 @@ def test_seed_reproduces_placement(can_env, square_env):
         assert np.abs(c["environment_state"][:3]).sum() > 0  # relative pose filled in at reset
 
 
+@pytest.mark.xdist_group("robomimic_envs")
 def test_scene_cameras_are_the_models(can_env, square_env):
     for env, task in ((can_env, "Can"), (square_env, "Square")):
         model = env._camera_model  # what `demos --cameras all` records
         assert get_task(task).cameras == tuple(model.camera(i).name for i in range(model.ncam))
 
 
+@pytest.mark.xdist_group("robomimic_envs")
 def test_can_success_rule(can_env):
     can_env.reset(seed=0)
     rs = can_env.robosuite_env
@@ -136,6 +142,7 @@ def test_can_success_rule(can_env):
     assert not can_env.check_success()
 
 
+@pytest.mark.xdist_group("robomimic_envs")
 def test_square_success_rule(square_env):
     square_env.reset(seed=0)
     rs = square_env.robosuite_env
