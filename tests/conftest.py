@@ -21,8 +21,16 @@ from helpers.cli import vita_state  # noqa: E402
 from helpers.stores import random_walk_store  # noqa: E402
 
 from vita_bench.cli import main  # noqa: E402
+from vita_bench.evaluation import evaluate  # noqa: E402
 
 torch.set_num_threads(1)
+
+
+@pytest.fixture(autouse=True)
+def few_latency_calls(monkeypatch):
+    """Evaluations in a test process time 5 calls per latency figure (after the warm-up), not 100: the
+    rows are under test there, not the timings (test_evaluation.py and test_bench.py time for real)."""
+    monkeypatch.setattr(evaluate, "LATENCY_CALLS", 5)
 
 
 @pytest.fixture

@@ -23,7 +23,10 @@ from vita_bench.training.checkpoint import Checkpoint
 
 TINY_VITA = ["--set", "latent_dim=32", "--set", "flow_layers=1", "--set", "decoder_blocks=1",
              "--set", "state_hidden_dim=32", "--set", "conv_channels=8,8,8"]
-ROLLOUT = ["--episodes", "2", "--envs", "1", "--vectorization", "sync", "--quiet"]
+ROLLOUT = ["--episodes", "1", "--envs", "1", "--vectorization", "sync", "--quiet"]
+ONE_DEMO_WORKER = ["--demo-workers", "1"]
+"""Demos in this process: a worker pool would start processes and finish episodes no one needs (PushT's
+cheap demos keep the default pool, so the command's worker path is run here too)."""
 
 
 def test_crop_rows_crops_each_row_at_its_own_offset():
@@ -121,18 +124,20 @@ def test_a_store_of_another_size_is_refused(tmp_path):
         store.check_fits(get_task("ThreadNeedle"), True, image_size=(72, 96))
 
 
-@pytest.mark.parametrize("task, policy", [("PushT", "vita"), ("ThreadNeedle", "vita"), ("Square", "vita"),
+@pytest.mark.parametrize("task, policy", [("PushT", "vita"), ("ThreadNeedle", "vita"), ("Can", "vita"),
                                           ("CloseBox", "vita"), ("CloseBox", "dp")])
 def test_cpu_image_preset_trains_and_evaluates_each_family(tmp_path, monkeypatch, capsys, task, policy):
     monkeypatch.chdir(tmp_path)
-    tiny = TINY_VITA if policy == "vita" else ["--set", "down_dims=16,32", "--set", "conv_channels=8,8,8"]
+    tiny = TINY_VITA if policy == "vita" else ["--set", "down_dims=16,32", "--set", "conv_channels=8,8,8",
+                                             "--set", "num_inference_steps=4"]
+    workers = [] if task == "PushT" else ONE_DEMO_WORKER
     assert main(["eval", "--policy", policy, "--task", task, "--preset", "cpu", "--steps", "2", "--batch-size", "4",
-                 "--demo-episodes", "2", *tiny, *ROLLOUT]) == 0
+                 "--demo-episodes", "1", *tiny, *workers, *ROLLOUT]) == 0
     row = pd.read_csv(tmp_path / "results" / "results.csv").iloc[0]
-    assert row.preset == "cpu" and row.obs_mode == "image" and row.episodes == 2 and row.checkpoint_step == 2
+    assert row.preset == "cpu" and row.obs_mode == "image" and row.episodes == 1 and row.checkpoint_step == 2
     spec = get_task(task)
     size = spec.camera_size("cpu")
-    store = demo_store_path("data", task, DemoSpec(episodes=2, images=True,
+    store = demo_store_path("data", task, DemoSpec(episodes=1, images=True,
                                                    image_size=None if size == spec.image_size else size))
     assert EpisodeStore.load(store).data["img"].shape[1:3] == size
     (last,) = (tmp_path / "runs" / task).glob("*/last.pt")
@@ -152,7 +157,7 @@ def test_cpu_image_preset_trains_and_evaluates_each_family(tmp_path, monkeypatch
 def test_eval_without_cuda_picks_the_cpu_image_recipe_and_says_why(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     flags = ["eval", "--policy", "vita", "--task", "CloseBox", "--steps", "1", "--batch-size", "2",
-             "--demo-episodes", "1", *TINY_VITA, *ROLLOUT]
+             "--demo-episodes", "1", *TINY_VITA, *ONE_DEMO_WORKER, *ROLLOUT]
     assert main(flags) == 0
     out = capsys.readouterr().out
     assert "no CUDA here: the paper's image recipe (vita on CloseBox, 128x128 images, resnet18, batch 2, 1 steps)" in out

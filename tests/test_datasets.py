@@ -115,7 +115,7 @@ def test_diffusion_policy_pusht_replay_buffer_reads_as_a_store(tmp_path, pusht_s
 def test_demos_depend_on_episode_seeds_only_not_on_workers():
     one, report = generate_demos("PushT", 3, seed=0, with_images=False, progress=False, workers=1)
     two, _ = generate_demos("PushT", 3, seed=0, with_images=False, progress=False, workers=2)
-    later, _ = generate_demos("PushT", 2, seed=1, with_images=False, progress=False, workers=2)
+    later, _ = generate_demos("PushT", 2, seed=1, with_images=False, progress=False)  # in this process
     assert report.kept == 3 and one.attrs["attempts"] == two.attrs["attempts"]
     assert set(one.data) == {"action", "agent_pos", "environment_state", "reward", "state"}
     for key in one.data:

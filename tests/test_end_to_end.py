@@ -11,7 +11,9 @@ from vita_bench.cli import main
 
 TINY = ["--set", "latent_dim=32", "--set", "flow_layers=1", "--set", "decoder_blocks=1",
         "--set", "state_hidden_dim=32", "--steps", "2", "--batch-size", "4", "--demo-episodes", "2",
-        "--episodes", "1", "--envs", "1", "--vectorization", "sync", "--quiet"]
+        "--demo-workers", "1", "--episodes", "1", "--envs", "1", "--vectorization", "sync", "--quiet"]
+"""One process for everything: a demo worker pool would start processes and finish episodes no one
+needs (demos in worker processes are checked in test_datasets.py)."""
 
 
 @pytest.mark.parametrize("task, obs", [

@@ -82,9 +82,8 @@ def test_killed_save_leaves_no_temp_and_no_repeated_log_rows(workdir, pusht_stor
     assert [p.name for p in run_dir.glob(".last.pt.*.tmp")] and not (run_dir / "last.pt").exists()
     assert pd.read_csv(run_dir / "train_log.csv").step.tolist() == [4]  # the killed run's row
 
-    rerun = subprocess.run([sys.executable, "-m", "vita_bench.cli", *args], cwd=workdir, capture_output=True,
-                           text=True, timeout=300)
-    assert rerun.returncode == 0 and "trained 4 steps" in rerun.stdout
+    capsys.readouterr()
+    assert main(args) == 0 and "trained 4 steps" in capsys.readouterr().out  # the rerun, in this process
     assert not list(run_dir.glob(".last.pt.*.tmp"))
     assert pd.read_csv(run_dir / "train_log.csv").step.tolist() == [4]
 

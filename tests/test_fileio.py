@@ -179,7 +179,7 @@ def test_remove_stale_temps(tmp_path):
 
 
 def _increment(path: str, cycles: int, use_lock: bool) -> None:
-    """Read, increment and rewrite a counter ``cycles`` times (a spawned worker)."""
+    """Read, increment and rewrite a counter ``cycles`` times (a worker process)."""
     for _ in range(cycles):
         lock = fileio.locked(path) if use_lock else _nothing()
         with lock:
@@ -200,7 +200,7 @@ class _nothing:
 def test_locked_excludes_other_processes(tmp_path, umask_002):
     counter = tmp_path / "counter"
     counter.write_text("0")
-    ctx = multiprocessing.get_context("spawn")
+    ctx = multiprocessing.get_context("fork")  # separate processes at once; they only read and write files
     workers = [ctx.Process(target=_increment, args=(str(counter), 10, True)) for _ in range(6)]
     for w in workers:
         w.start()

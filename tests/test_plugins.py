@@ -61,10 +61,10 @@ def test_policies_lists_the_plugin_and_names_the_broken_one(site, tmp_path):
 def test_example_plugin_trains_and_evaluates_through_the_entry_point(site, tmp_path, pusht_store_path):
     common = ["--policy", "mlp_bc", "--task", "PushT", "--obs", "state", "--preset", "cpu",
               "--demos-path", str(pusht_store_path), "--steps", "3", "--batch-size", "8", "--quiet"]
-    out = cli("train", *common, "--eval-every", "0", env_path=site, cwd=tmp_path)
+    # one process (each start imports every policy): `eval` trains the run it names first
+    out = cli("eval", *common, "--episodes", "2", "--envs", "2", "--vectorization", "sync", env_path=site, cwd=tmp_path)
     assert out.returncode == 0, out.stderr
-    out = cli("eval", *common, "--episodes", "2", "--envs", "2", env_path=site, cwd=tmp_path)
-    assert out.returncode == 0, out.stderr
+    assert "training it for 3 steps" in out.stdout and (tmp_path / "runs" / "PushT").is_dir()
     row = pd.read_csv(tmp_path / "results" / "results.csv").iloc[0]
     assert row.policy == "mlp_bc" and row.episodes == 2
 
