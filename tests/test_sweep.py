@@ -73,6 +73,8 @@ def test_sweep_without_tasks_is_one_error_line(workdir, capsys):
 
 @pytest.fixture(scope="module")
 def local_ray():
+    """A local Ray instance for this module's one Ray test. Under xdist it is the only Ray of the suite
+    (no group needed); Ray picks its own free ports and session directory besides."""
     ray = pytest.importorskip("ray")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield
