@@ -7,7 +7,7 @@ import time
 
 import pandas as pd
 import pytest
-from cli_helpers import vita_state
+from helpers.cli import vita_state
 
 from vita_bench import pipeline
 from vita_bench.cli import main
