@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 TASK_COLUMNS = ["task", "family", "id", "action", "state", "env state", "fps", "steps", "camera", "image",
-                "paper demos", "default budget", "CPU image recipe"]
+                "paper demos", "default budget", "CPU image recipe", "CPU state recipe"]
 
 
 def task_table() -> list[str]:
@@ -16,9 +16,17 @@ def task_table() -> list[str]:
         cells = [spec.name, spec.family, f"`{spec.gym_id}`", spec.action_dim, spec.state_dim, spec.env_state_dim,
                  f"{round(spec.fps, 2):g}", spec.max_episode_steps, spec.camera, f"{h}x{w}", spec.paper_demos,
                  spec.default_train_steps, "{}x{}, {} steps".format(*spec.camera_size("cpu"),
-                                                                    spec.cpu_image_steps or spec.default_train_steps)]
+                                                                    spec.cpu_image_steps or spec.default_train_steps),
+                 _state_recipe(spec)]
         lines.append("| " + " | ".join(map(str, cells)) + " |")
     return lines
+
+
+def _state_recipe(spec) -> str:
+    budget = spec.cpu_state_budget
+    if budget is None:
+        return f"{spec.default_train_steps} x 128, {spec.paper_demos} demos"
+    return f"{budget.steps} x {budget.batch_size}, {budget.demos} demos"
 
 
 def cmd_tasks(args) -> int:
