@@ -25,6 +25,7 @@ MEAN_STD = ["success_rate", "best_success_rate", "metric_mean", "latency_ms_medi
             "peak_infer_mem_bytes"]
 BOOTSTRAP_RESAMPLES = 10_000
 SELECTIONS = ("last", "best")
+TIME_TO_PREFIXES = ("cpu_min_to_", "wall_min_to_")
 
 
 def seed_interval(rates: np.ndarray, successes: int, episodes: int) -> tuple[float, float]:
@@ -59,9 +60,6 @@ def _summarize(group: pd.DataFrame) -> pd.Series:
     return pd.Series(out)
 
 
-TIME_TO_PREFIXES = ("cpu_min_to_", "wall_min_to_")
-
-
 def _best_as_success(frame: pd.DataFrame) -> pd.DataFrame:
     """Rows whose success fields are their run's best periodic evaluation (one row per run)."""
     frame = frame[pd.to_numeric(frame["best_success_rate"], errors="coerce").notna()]
@@ -92,7 +90,7 @@ def leaderboard(results: pd.DataFrame, select: str = "last", time_to: float | No
     if table.empty:
         return table
     table = table.rename(columns={"episodes": "episodes_per_seed"})
-    table.insert(0, "select", select)
+    table["select"] = select
     first = ["task", "policy", "variant", "obs_mode", "preset", "overrides", "steps", "seeds", "select",
              "success_rate_mean", "success_rate_std", "success_ci_low", "success_ci_high", "episodes_per_seed"]
     table = table[first + [c for c in table.columns if c not in first]]
