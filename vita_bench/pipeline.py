@@ -107,7 +107,7 @@ def plan_run(
     size = camera_size(task_spec.name, config) if images else None
     size = size if size != task_spec.image_size else None  # the task's own size keeps older run ids
     cpu_images = images and preset == "cpu"
-    budget = task_spec.cpu_state_budget if preset == "cpu" and not images else None
+    budget = task_spec.state_budget if preset == "cpu" and not images else None
     store = None
     if demos_path is not None:
         store = EpisodeStore.load(demos_path, extra_cameras=False)

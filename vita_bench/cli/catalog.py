@@ -13,20 +13,14 @@ def task_table() -> list[str]:
     lines = ["| " + " | ".join(TASK_COLUMNS) + " |", "|" + "---|" * len(TASK_COLUMNS)]
     for spec in TASKS.values():
         h, w = spec.image_size
+        budget = spec.state_budget
         cells = [spec.name, spec.family, f"`{spec.gym_id}`", spec.action_dim, spec.state_dim, spec.env_state_dim,
                  f"{round(spec.fps, 2):g}", spec.max_episode_steps, spec.camera, f"{h}x{w}", spec.paper_demos,
                  spec.default_train_steps, "{}x{}, {} steps".format(*spec.camera_size("cpu"),
                                                                     spec.cpu_image_steps or spec.default_train_steps),
-                 _state_recipe(spec)]
+                 f"{budget.steps} x {budget.batch_size}, {budget.demos} demos"]
         lines.append("| " + " | ".join(map(str, cells)) + " |")
     return lines
-
-
-def _state_recipe(spec) -> str:
-    budget = spec.cpu_state_budget
-    if budget is None:
-        return f"{spec.default_train_steps} x 128, {spec.paper_demos} demos"
-    return f"{budget.steps} x {budget.batch_size}, {budget.demos} demos"
 
 
 def cmd_tasks(args) -> int:

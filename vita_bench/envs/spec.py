@@ -63,6 +63,12 @@ class TaskSpec:
     env_kwargs: dict[str, Any] = field(default_factory=dict)
 
     @property
+    def state_budget(self) -> StateBudget:
+        """What ``--preset cpu`` with state observations trains: ``cpu_state_budget``, else the
+        default budget at batch 128 on the paper's demos."""
+        return self.cpu_state_budget or StateBudget(self.default_train_steps, 128, self.paper_demos)
+
+    @property
     def cameras(self) -> tuple[str, ...]:
         """The cameras ``vita-bench demos --cameras`` can record: the scene's, or the default one alone."""
         return self.scene_cameras or (self.camera,)

@@ -62,9 +62,9 @@ def _summarize(group: pd.DataFrame) -> pd.Series:
 
 def _best_as_success(frame: pd.DataFrame) -> pd.DataFrame:
     """Rows whose success fields are their run's best periodic evaluation (one row per run)."""
-    frame = frame[pd.to_numeric(frame["best_success_rate"], errors="coerce").notna()]
-    frame = frame.drop_duplicates(["run_id", "device"], keep="last")
-    rate = pd.to_numeric(frame["best_success_rate"]).astype(float)
+    rate = pd.to_numeric(frame["best_success_rate"], errors="coerce")
+    frame = frame[rate.notna()].drop_duplicates(["run_id", "device"], keep="last")
+    rate = rate[frame.index].astype(float)
     episodes = pd.to_numeric(frame["best_success_episodes"], errors="coerce").fillna(0).astype(int)
     return frame.assign(success_rate=rate, successes=(rate * episodes).round().astype(int), episodes=episodes)
 

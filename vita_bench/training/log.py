@@ -23,8 +23,8 @@ from vita_bench.fileio import atomic_write
 from vita_bench.provenance import git_commit, package_versions
 from vita_bench.runspec import RunSpec
 
-BASE_COLUMNS = ["step", "loss", "lr", "steps_per_s", "eval_success", "world_size", "train_wall_s", "train_cpu_s"]
 CLOCK_COLUMNS = ("train_wall_s", "train_cpu_s")
+BASE_COLUMNS = ["step", "loss", "lr", "steps_per_s", "eval_success", "world_size", *CLOCK_COLUMNS]
 TERM_PREFIX = "loss_"
 EVAL_PREFIX = "eval_"
 LOG_KINDS = ("csv", "tensorboard")
@@ -78,7 +78,7 @@ class TrainLog:
         row = {"step": str(step), "loss": f"{loss:.6f}", "lr": f"{lr:.3e}", "steps_per_s": f"{steps_per_s:.2f}",
                "eval_success": "" if eval_success is None else f"{eval_success:.4f}",
                "world_size": str(self.world_size),
-               **{k: "" if clock is None else f"{v:.2f}" for k, v in zip(CLOCK_COLUMNS, clock or (0, 0))},
+               **dict(zip(CLOCK_COLUMNS, ("", "") if clock is None else (f"{v:.2f}" for v in clock))),
                **{TERM_PREFIX + k: f"{v:.6g}" for k, v in terms.items()},
                **{EVAL_PREFIX + k: f"{v:.4f}" for k, v in eval_metrics.items()}}
         if self.columns is None or not set(row) <= set(self.columns):
