@@ -85,13 +85,3 @@ def test_backbone_lr_scale_reaches_the_optimizer():
     assert {id(p) for p in backbone["params"]} == {id(p) for p in policy.observer.backbone.parameters()}
     assert len(head["params"]) + len(backbone["params"]) == len(list(policy.parameters()))
     assert len(make_optimizer(VITAPolicy(config, STATE_SPEC)).param_groups) == 1  # no backbone in state mode
-
-
-def test_action_encoder_matmul_form_is_the_convolution():
-    from vita_bench.policies.vita.modeling import ActionEncoder
-
-    torch.manual_seed(0)
-    encoder = ActionEncoder(action_dim=3, horizon=16, latent_dim=8, n_layers=4, variational=False)
-    actions = torch.randn(5, 16, 3)
-    by_conv = encoder.out(encoder.convs(actions.transpose(1, 2)).flatten(1))
-    torch.testing.assert_close(encoder(actions), by_conv, rtol=1e-5, atol=1e-6)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import torch
+import torch.nn.functional as F
 from torch import nn
 
 
@@ -14,6 +15,26 @@ def sinusoidal_embedding(t: torch.Tensor, dim: int) -> torch.Tensor:
     freqs = torch.exp(-math.log(10000.0) * torch.arange(half, device=t.device, dtype=torch.float32) / (half - 1))
     angles = t.float().reshape(-1, 1) * freqs.reshape(1, -1)
     return torch.cat([angles.sin(), angles.cos()], dim=-1)
+
+
+class WindowConv1d(nn.Conv1d):
+    """A Conv1d computed as one matrix product over its unfolded windows: the same parameters
+    (state_dict keys included) and the same function.
+
+    On the tiny shapes of action chunks (batch 128, T <= 16) oneDNN's conv1d forward and backward
+    are the bulk of a CPU training step: 68% of a state DP step and 20 of 88 ms of a state VITA step
+    on a 2-core EPYC, both 1.6x or more slower than this form. Zero padding, groups 1, dilation 1 only."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        if self.groups != 1 or self.dilation != (1,) or self.padding_mode != "zeros" or isinstance(self.padding, str):
+            raise ValueError("WindowConv1d supports groups=1, dilation=1 and integer zero padding only")
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        (k,), (stride,), (pad,) = self.kernel_size, self.stride, self.padding
+        windows = F.pad(x, (pad, pad)).unfold(2, k, stride)  # (B, C_in, T_out, k)
+        out = F.linear(windows.transpose(1, 2).flatten(2), self.weight.flatten(1), self.bias)  # (B, T_out, C_out)
+        return out.transpose(1, 2)
 
 
 class TimeEmbedding(nn.Module):

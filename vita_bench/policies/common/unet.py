@@ -17,12 +17,12 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from vita_bench.policies.common.layers import TimeEmbedding
+from vita_bench.policies.common.layers import TimeEmbedding, WindowConv1d
 
 
 class ConvBlock(nn.Sequential):
     def __init__(self, in_ch: int, out_ch: int, kernel_size: int, groups: int):
-        super().__init__(nn.Conv1d(in_ch, out_ch, kernel_size, padding=kernel_size // 2),
+        super().__init__(WindowConv1d(in_ch, out_ch, kernel_size, padding=kernel_size // 2),
                          nn.GroupNorm(groups, out_ch), nn.Mish())
 
 
@@ -33,7 +33,7 @@ class FiLMResBlock(nn.Module):
         self.conv1 = ConvBlock(in_ch, out_ch, kernel_size, groups)
         self.conv2 = ConvBlock(out_ch, out_ch, kernel_size, groups)
         self.film = nn.Sequential(nn.Mish(), nn.Linear(cond_dim, 2 * out_ch))
-        self.residual = nn.Conv1d(in_ch, out_ch, 1) if in_ch != out_ch else nn.Identity()
+        self.residual = WindowConv1d(in_ch, out_ch, 1) if in_ch != out_ch else nn.Identity()
 
     def forward(self, x: torch.Tensor, film: torch.Tensor) -> torch.Tensor:
         scale, bias = film.view(-1, 2, self.out_ch, 1).unbind(1)
@@ -62,7 +62,7 @@ class ConditionalUnet1d(nn.Module):
             self.down.append(nn.ModuleList([
                 FiLMResBlock(cin, cout, cond, kernel_size, groups),
                 FiLMResBlock(cout, cout, cond, kernel_size, groups),
-                nn.Identity() if last else nn.Conv1d(cout, cout, 3, stride=2, padding=1),
+                nn.Identity() if last else WindowConv1d(cout, cout, 3, stride=2, padding=1),
             ]))
         mid = down_dims[-1]
         self.mid = nn.ModuleList([FiLMResBlock(mid, mid, cond, kernel_size, groups) for _ in range(2)])
@@ -74,7 +74,7 @@ class ConditionalUnet1d(nn.Module):
                 nn.ConvTranspose1d(cout, cout, 4, stride=2, padding=1),
             ]))
         self.final = nn.Sequential(ConvBlock(down_dims[0], down_dims[0], kernel_size, groups),
-                                   nn.Conv1d(down_dims[0], action_dim, 1))
+                                   WindowConv1d(down_dims[0], action_dim, 1))
         self.res_blocks = [m for m in self.modules() if isinstance(m, FiLMResBlock)]
 
     def film_modules(self) -> list[nn.Module]:

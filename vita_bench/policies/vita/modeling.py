@@ -23,21 +23,10 @@ from torch import nn
 from vita_bench.errors import UsageError
 from vita_bench.policies.base import Policy, PolicySpec
 from vita_bench.policies.common.flow import euler_integrate, info_nce, linear_path, ot_pair_indices
-from vita_bench.policies.common.layers import Mlp, TimeEmbedding
+from vita_bench.policies.common.layers import Mlp, TimeEmbedding, WindowConv1d
 from vita_bench.policies.common.observers import make_observer
 from vita_bench.policies.common.transformer import AdaLNBlock, init_flow_weights
 from vita_bench.policies.vita.configuration import VITAConfig
-
-
-def conv1d_as_matmul(conv: nn.Conv1d, x: torch.Tensor) -> torch.Tensor:
-    """``conv(x)`` as one matrix product over the unfolded windows (same weights, same function).
-
-    On the action encoder's tiny shapes (batch 128, T <= 16) oneDNN's conv1d forward and backward
-    took 1.6x the time of this form (20 of 88 ms of a state training step on a 2-core EPYC)."""
-    (k,), (stride,), (pad,) = conv.kernel_size, conv.stride, conv.padding
-    windows = F.pad(x, (pad, pad)).unfold(2, k, stride)  # (B, C_in, T_out, k)
-    out = F.linear(windows.transpose(1, 2).flatten(2), conv.weight.flatten(1), conv.bias)  # (B, T_out, C_out)
-    return out.transpose(1, 2)
 
 
 class ActionEncoder(nn.Module):
@@ -49,7 +38,7 @@ class ActionEncoder(nn.Module):
             raise UsageError(f"VITA's action encoder needs a horizon divisible by {2**n_layers}, got {horizon}")
         convs, channels = [], action_dim
         for _ in range(n_layers):
-            convs += [nn.Conv1d(channels, latent_dim, kernel_size=5, stride=2, padding=2), nn.ReLU()]
+            convs += [WindowConv1d(channels, latent_dim, kernel_size=5, stride=2, padding=2), nn.ReLU()]
             channels = latent_dim
         self.convs = nn.Sequential(*convs)
         self.out = nn.Linear(latent_dim * (horizon // 2**n_layers), latent_dim * (2 if variational else 1))
@@ -59,10 +48,7 @@ class ActionEncoder(nn.Module):
                 nn.init.zeros_(m.bias)
 
     def forward(self, actions: torch.Tensor) -> torch.Tensor:
-        x = actions.transpose(1, 2)
-        for conv in self.convs[::2]:  # (Conv1d, ReLU) pairs
-            x = F.relu(conv1d_as_matmul(conv, x))
-        return self.out(x.flatten(1))
+        return self.out(self.convs(actions.transpose(1, 2)).flatten(1))
 
 
 class ActionDecoder(nn.Module):
