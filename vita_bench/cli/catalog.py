@@ -28,28 +28,19 @@ def cmd_tasks(args) -> int:
     return 0
 
 
-def _first_doc_line(policy_class) -> str:
-    """The class docstring's first line, else its module's (the built-ins document the module)."""
-    import inspect
-
-    doc = policy_class.__doc__ if "__doc__" in vars(policy_class) else None
-    doc = doc or getattr(inspect.getmodule(policy_class), "__doc__", None) or ""
-    lines = doc.strip().splitlines()
-    return lines[0] if lines else ""
-
-
 def show_policy(name: str) -> list[str]:
     """``policies --show NAME``: a policy's chunking, variants, presets and config fields."""
     import dataclasses
     import typing
 
+    from vita_bench.policies.cards import policy_cards
     from vita_bench.policies.config import field_docs
-    from vita_bench.policies.registry import discover, load_policy_class
+    from vita_bench.policies.registry import load_policy_class
 
     policy_class = load_policy_class(name)
-    entry = discover()[name]
+    card = policy_cards(use_cache=False)[name]
     config = policy_class.config_class
-    lines = [f"{name}: {entry.target} ({entry.distribution})", f"  {_first_doc_line(policy_class)}",
+    lines = [f"{name}: {card.target} ({card.distribution})", f"  {card.summary}",
              f"  chunks: {policy_class.horizon} actions predicted, {policy_class.n_action_steps} executed; "
              f"{policy_class.normalization} normalization"]
     defaults = config()
@@ -74,21 +65,18 @@ def show_policy(name: str) -> list[str]:
 
 
 def cmd_policies(args) -> int:
-    from vita_bench.policies.registry import discover
+    from vita_bench.policies.cards import policy_cards
 
     if args.show:
         print("\n".join(show_policy(args.show)))
         return 0
-    entries = discover()
-    broken = 0
-    for name, entry in entries.items():
-        if entry.error:
-            broken += 1
-            print(f"{name:<10} BROKEN  {entry.target} ({entry.distribution}): {entry.error}")
+    cards = policy_cards()
+    for name, card in cards.items():
+        if card.error:
+            print(f"{name:<10} BROKEN  {card.target} ({card.distribution}): {card.error}")
         else:
-            doc = _first_doc_line(entry.policy_class)
-            print(f"{name:<10} ok      {entry.target} ({entry.distribution})" + (f"  {doc}" if doc else ""))
-    if not entries:
+            print(f"{name:<10} ok      {card.target} ({card.distribution})" + (f"  {card.summary}" if card.summary else ""))
+    if not cards:
         print("no policies registered in the entry-point group vita_bench.policies")
     return 0
 

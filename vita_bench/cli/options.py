@@ -137,17 +137,16 @@ def task_names() -> str:
 
 
 def policy_epilog() -> str:
-    """The registered policies with their variants and presets (loads every plugin)."""
-    from vita_bench.policies.registry import discover
+    """The registered policies with their variants and presets (from the cached policy cards)."""
+    from vita_bench.policies.cards import policy_cards
 
     lines = ["policies (variants: --set variant=NAME; presets: --preset NAME):"]
-    for name, entry in discover().items():
-        if entry.error:
-            lines.append(f"  {name:<8} broken: {entry.error}")
+    for name, card in policy_cards().items():
+        if card.error:
+            lines.append(f"  {name:<8} broken: {card.error}")
             continue
-        config = entry.policy_class.config_class
-        variants = ", ".join(getattr(config, "variants", ())) or "-"
-        presets = ", ".join(sorted(getattr(config, "presets", {}))) or "-"
+        variants = ", ".join(card.variants) or "-"
+        presets = ", ".join(card.presets) or "-"
         lines.append(f"  {name:<8} variants: {variants}; presets: {presets}")
     lines.append("`vita-bench policies --show NAME` lists a policy's config fields.")
     return "\n".join(lines)
