@@ -13,6 +13,7 @@ import numpy as np
 from gymnasium import spaces
 
 from vita_bench.envs.mujoco_render import fast_renderer, offscreen_renderer
+from vita_bench.envs.validation import check_image_size
 
 
 class CameraObservations:
@@ -37,7 +38,7 @@ class CameraObservations:
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         self.render_pixels = bool(render_pixels)
-        self.image_size = (int(image_size[0]), int(image_size[1]))
+        self.image_size = check_image_size(image_size, getattr(self, "task_name", "") or type(self).__name__)
         self.cameras = tuple(cameras)
         self.render_mode = render_mode
         valid = [model.camera(i).name for i in range(model.ncam)]

@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from vita_bench.envs.cameras import CameraObservations
-from vita_bench.envs.validation import check_action, check_vector
+from vita_bench.envs.validation import check_action, check_reset_options, check_vector
 
 
 class MujocoEnv(CameraObservations, gym.Env):
@@ -67,6 +67,7 @@ class MujocoEnv(CameraObservations, gym.Env):
 
     # -- shared machinery ------------------------------------------------------------------------
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        check_reset_options(options, {}, self.task_name)  # these tasks take no options: refused, not ignored
         super().reset(seed=seed)
         mujoco.mj_resetData(self.model, self.data)
         self.reset_model()

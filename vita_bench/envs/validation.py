@@ -76,3 +76,56 @@ def check_scalar(value: Any, what: str, task_name: str) -> float:
     if not np.isfinite(arr):
         raise ValueError(f"{task_name} {what} must be finite, got {float(arr)}")
     return float(arr)
+
+
+# -- constructor arguments and reset options: refused with what is valid, before any work -------
+def _whole(value: Any) -> int | None:
+    """``value`` as an int when it is a whole number (an int, or a float/NumPy number equal to one), else None."""
+    if isinstance(value, (bool, np.bool_)):
+        return None
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)) and np.isfinite(value) and float(value).is_integer():
+        return int(value)
+    return None
+
+
+def check_image_size(value: Any, task_name: str, what: str = "image_size") -> tuple[int, int]:
+    """``(H, W)`` with two whole numbers >= 1, or ``ValueError`` naming what is valid (a size of 0 or
+    a negative one used to end in a cv2 or NumPy error deep in the renderer)."""
+    try:
+        h, w = value
+    except (TypeError, ValueError):
+        raise ValueError(f"{task_name} {what} must be (height, width), two whole numbers >= 1; got {value!r}") from None
+    sides = _whole(h), _whole(w)
+    if any(side is None or side < 1 for side in sides):
+        raise ValueError(f"{task_name} {what} must be (height, width), two whole numbers >= 1; got {value!r}")
+    return sides[0], sides[1]
+
+
+def check_rate(value: Any, what: str, task_name: str, maximum: float) -> float:
+    """A rate in Hz: a finite number in ``(0, maximum]``, or ``ValueError`` (0 divided by zero, NaN
+    failed in ``int()``, a negative rate was accepted)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{task_name} {what} must be a number of Hz in (0, {maximum:g}], got {value!r}")
+    rate = float(value)
+    if not np.isfinite(rate) or rate <= 0 or rate > maximum:
+        raise ValueError(f"{task_name} {what} must be a number of Hz in (0, {maximum:g}], got {value!r}")
+    return rate
+
+
+def check_reset_options(options: Any, valid: dict[str, str], task_name: str) -> dict[str, Any]:
+    """``reset(options=...)`` as a dict whose keys are all in ``valid`` (name -> what it does), or a
+    ``TypeError`` / ``ValueError`` naming the valid keys: an option that is not understood is refused,
+    never ignored. ``None`` is no options."""
+    accepted = ", ".join(f"{name} ({does})" for name, does in valid.items()) or "none"
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise TypeError(f"{task_name} reset options must be a dict or None, got {type(options).__name__} "
+                        f"{options!r}; valid keys: {accepted}")
+    unknown = [key for key in options if key not in valid]
+    if unknown:
+        raise ValueError(f"{task_name} reset got unknown option(s) {', '.join(map(repr, unknown))}; "
+                         f"valid keys: {accepted}")
+    return options

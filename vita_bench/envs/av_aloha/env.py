@@ -28,7 +28,7 @@ from vita_bench.envs.av_aloha import tasks  # noqa: E402
 from vita_bench.envs.av_aloha.rules import boxes_overlap, sphere_box_overlap  # noqa: E402
 from vita_bench.envs.mujoco_env import MujocoEnv  # noqa: E402
 from vita_bench.envs.mujoco_log import route_mujoco_warnings  # noqa: E402
-from vita_bench.envs.validation import check_vector  # noqa: E402
+from vita_bench.envs.validation import check_image_size, check_rate, check_vector  # noqa: E402
 
 route_mujoco_warnings()  # MuJoCo warnings -> warnings.warn, never MUJOCO_LOG.TXT in the cwd
 
@@ -90,7 +90,8 @@ class AVAlohaEnv(MujocoEnv):
     ):
         task = self.task
         self.task_name = task.name
-        self.fps = float(fps)
+        self.fps = check_rate(fps, "fps", task.name, maximum=1.0 / CONTROL_DT)
+        image_size = check_image_size(image_size, task.name)
         self.n_ctrl = max(1, int(round((1.0 / self.fps) / CONTROL_DT)))
         self.metadata = dict(self.metadata, render_fps=self.fps)
 

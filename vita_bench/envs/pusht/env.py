@@ -28,7 +28,7 @@ from vita_bench.envs.pusht.geometry import (
     to_world,
 )
 from vita_bench.envs.pusht.render import SceneDrawer
-from vita_bench.envs.validation import check_action, check_vector
+from vita_bench.envs.validation import check_action, check_image_size, check_reset_options, check_vector
 
 SIM_DT = 0.01
 CONTROL_HZ = 10
@@ -49,6 +49,19 @@ shape reads, so its agent/block contact is frictionless; the agent's 0 keeps tha
 _STATE_LOW = np.array([50.0, 50.0, 100.0, 100.0, -math.pi])
 _STATE_HIGH = np.array([450.0, 450.0, 400.0, 400.0, math.pi])
 _POS_BOUND = (-WORKSPACE / 2, 1.5 * WORKSPACE)
+RESET_OPTIONS = {"reset_to_state": "[ax, ay, bx, by, angle], positions in [0, 512]",
+                 "legacy": "True: gym-pusht's order of setting that state"}
+
+
+def _check_start(state) -> np.ndarray:
+    """``reset_to_state`` checked: five finite numbers, the agent and block positions inside the walled
+    512x512 workspace (a state far outside the walls was accepted and then simulated)."""
+    state = check_vector(state, 5, "reset_to_state", "PushT")
+    outside = [i for i in range(4) if not 0.0 <= state[i] <= WORKSPACE]
+    if outside:
+        raise ValueError(f"PushT reset_to_state [ax, ay, bx, by, angle] must have its positions in [0, {WORKSPACE:g}] "
+                         f"(inside the walls); got {state.tolist()} (out of range at indices {outside})")
+    return state
 """Loose observation bounds: the agent can overshoot an edge slightly, and a block squeezed by
 the (kinematic, unstoppable) agent can be pushed into a wall."""
 
@@ -88,9 +101,9 @@ class PushTEnv(gym.Env):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', not {render_mode!r}")
         self.render_pixels = bool(render_pixels)
-        self.image_size = (int(image_size[0]), int(image_size[1]))
+        self.image_size = check_image_size(image_size, "PushT")
         self.render_mode = render_mode
-        self.render_size = (int(render_size[0]), int(render_size[1]))
+        self.render_size = check_image_size(render_size, "PushT", "render_size")
 
         self.action_space = spaces.Box(0.0, WORKSPACE, shape=(2,), dtype=np.float32)
         self.observation_space = self._make_observation_space()
@@ -202,12 +215,12 @@ class PushTEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        options = {} if options is None else options
+        options = check_reset_options(options, RESET_OPTIONS, "PushT")
         state, legacy = options.get("reset_to_state"), options.get("legacy", False)
         if not isinstance(legacy, (bool, np.bool_)):
             raise ValueError(f"PushT option legacy must be True or False, got {legacy!r}")
         if state is not None:
-            self._set_state(check_vector(state, 5, "reset_to_state", "PushT"), legacy=bool(legacy))
+            self._set_state(_check_start(state), legacy=bool(legacy))
         elif legacy:
             raise ValueError("PushT option legacy applies to reset_to_state only; pass both")
         else:

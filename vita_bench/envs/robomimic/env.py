@@ -46,7 +46,7 @@ from gymnasium import spaces
 from vita_bench.envs.cameras import CameraObservations
 from vita_bench.envs.mujoco_log import route_mujoco_warnings
 from vita_bench.envs.robomimic._robosuite import import_robosuite
-from vita_bench.envs.validation import check_action
+from vita_bench.envs.validation import check_action, check_image_size, check_reset_options
 
 route_mujoco_warnings()  # MuJoCo warnings -> warnings.warn, never MUJOCO_LOG.TXT in the cwd
 
@@ -87,6 +87,7 @@ class RobosuiteEnv(CameraObservations, gym.Env):
     ):
         if render_mode not in (None, "rgb_array"):  # checked before the slow robosuite build
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        check_image_size(image_size, self.task_name)
         suite = import_robosuite()
         from robosuite.controllers import load_composite_controller_config
 
@@ -157,6 +158,7 @@ class RobosuiteEnv(CameraObservations, gym.Env):
         return obs
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        check_reset_options(options, {}, self.task_name)  # no options: refused, not ignored
         super().reset(seed=seed)
         # robosuite's placement samplers and robot init noise share ``self._env.rng`` (they keep a
         # reference to that Generator), so its state is reset in place from the Gymnasium RNG.
