@@ -36,3 +36,28 @@ def test_sb3_evaluate_policy_runs_a_vita_checkpoint(vita_checkpoint):
     env = Monitor(make_env("PushT", render_pixels=False, max_episode_steps=40))
     rewards, lengths = evaluate_policy(policy, env, n_eval_episodes=2, return_episode_rewards=True)
     assert lengths == [40, 40] and all(0.0 <= r <= 40.0 for r in rewards)
+
+
+def test_bad_observations_are_one_error_naming_what_predict_expects(vita_checkpoint):
+    """predict(None), a missing key, a wrong-shaped or non-finite observation: one UsageError that names
+    the observation and the expected keys and shapes (not the policy, not a raw torch or TypeError)."""
+    import re
+
+    import pytest
+
+    from vita_bench.errors import PluginError, UsageError
+
+    policy = vita_bench.load_policy(vita_checkpoint)
+    obs, _ = make_env("PushT", render_pixels=False).reset(seed=0)
+    expected = "'agent_pos' (2,) and 'environment_state' (16,), or the state vector (18,)"
+    for bad in (None, {}, {"agent_pos": obs["agent_pos"]}, {**obs, "agent_pos": np.zeros(3)},
+                {**obs, "agent_pos": "xy"}, np.zeros(5), [[1, 2], [3]]):
+        with pytest.raises(UsageError, match="predict expects a dict with " + re.escape(expected)) as err:
+            policy.predict(bad)
+        assert not isinstance(err.value, PluginError)
+    for key in ("agent_pos", "environment_state"):
+        nan = {**obs, key: np.full_like(obs[key], np.nan)}
+        with pytest.raises(UsageError, match=r"the observation is non-finite \(NaN or inf\)") as err:
+            policy.predict(nan)
+        assert not isinstance(err.value, PluginError)
+    assert policy.predict(obs)[0].shape == (2,)  # a good observation still acts

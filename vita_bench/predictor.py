@@ -56,12 +56,38 @@ class CheckpointPredictor:
         """Forget every queued action (call at the start of each episode when not passing ``episode_start``)."""
         self._queues, self._memories = [], []
 
+    def expected(self) -> str:
+        """What ``predict`` takes, for its error messages: the keys and their shapes (one observation;
+        a batch adds a leading axis)."""
+        task = get_task(self.task)
+        keys = [f"'agent_pos' ({task.state_dim},)"]
+        if self.obs_mode == "state":
+            keys.append(f"'environment_state' ({task.env_state_dim},)")
+            alternative = f", or the state vector ({task.state_dim + task.env_state_dim},)"
+        else:
+            h, w = self.runner.camera_size
+            keys.append(f"'pixels' {{{self.camera!r}: ({h}, {w}, 3) uint8}}")
+            alternative = f" ({pixels_key(self.camera)!r} in place of 'pixels' for flattened observations)"
+        return f"a dict with {' and '.join(keys)}{alternative}"
+
     def _policy_observation(self, obs: Any) -> tuple[dict[str, np.ndarray], bool]:
         """Raw, flattened (:class:`~vita_bench.wrappers.FlattenPixels`) or state-vector observations ->
-        the policy's batch, and whether ``obs`` was a single (unbatched) observation."""
+        the policy's batch, and whether ``obs`` was a single (unbatched) observation. Anything else
+        (None, missing keys, wrong shapes, NaN or inf) is one UsageError naming what is expected."""
+        try:
+            batch, single = self._batch(obs)
+        except (KeyError, TypeError, ValueError) as exc:  # None, a list of strings, ragged arrays ...
+            raise UsageError(f"predict expects {self.expected()}; got {_describe(obs)} ({type(exc).__name__}: {exc})") from None
+        check_policy_batch(batch, self.runner.spec.state_dim, self.runner.camera_size, self.expected())
+        return batch, single
+
+    def _batch(self, obs: Any) -> tuple[dict[str, np.ndarray], bool]:
         if not isinstance(obs, dict):  # the state vector of vita_bench.wrappers.PolicyState
             if self.obs_mode != "state":
-                raise UsageError(f"an image-mode policy needs dict observations with pixels, got {type(obs).__name__}")
+                raise UsageError(f"an image-mode policy needs dict observations with pixels, got {type(obs).__name__}"
+                                 f"; predict expects {self.expected()}")
+            if obs is None:
+                raise TypeError("no observation")
             state = np.asarray(obs, dtype=np.float32)
             single = state.ndim == 1
             return {"state": state[None] if single else state}, single
@@ -78,6 +104,7 @@ class CheckpointPredictor:
                              "`make_env(policy.task, **policy.env_kwargs)`)".format(
                                  *self.runner.camera_size, *batch["image"].shape[-3:-1]))
         return ({k: v[None] for k, v in batch.items()} if single else batch), single
+
 
     def predict(self, observation: Any, state: Any = None, episode_start: np.ndarray | None = None,
                 deterministic: bool = True) -> tuple[np.ndarray, Any]:
@@ -120,3 +147,28 @@ def load_policy(checkpoint: str | Path, device: str = "cpu", precision: str = "f
     ckpt = Checkpoint.load(checkpoint)
     runner = apply_precision(ckpt.build_runner().to(target), precision)
     return CheckpointPredictor(runner, ckpt.run.task, ckpt.run.obs_mode)
+
+
+def _describe(obs: Any) -> str:
+    if isinstance(obs, dict):
+        return "a dict with keys " + ", ".join(map(repr, obs)) if obs else "an empty dict"
+    return "None" if obs is None else f"a {type(obs).__name__}"
+
+
+def check_policy_batch(batch: dict[str, np.ndarray], state_dim: int, camera_size: tuple[int, int] | None,
+                       expected: str) -> None:
+    """The policy's batch must be ``state`` (B, state_dim), finite, and in image mode ``image``
+    (B, H, W, 3): otherwise one UsageError that names the observation, not the policy (a NaN used to
+    be reported as the policy's non-finite actions, a wrong width as a torch RuntimeError)."""
+    state = batch["state"]
+    if state.ndim != 2 or state.shape[1] != state_dim:
+        got = state.shape[1:] if state.ndim == 2 else state.shape
+        raise UsageError(f"predict expects {expected}; got a state of shape {got} where ({state_dim},) was expected")
+    bad = ~np.isfinite(state)
+    if bad.any():
+        raise UsageError(f"the observation is non-finite (NaN or inf) at state indices "
+                         f"{sorted(set(np.nonzero(bad)[1].tolist()))}; a policy cannot act on it")
+    if camera_size is not None:
+        image = batch["image"]
+        if image.ndim != 4 or image.shape[0] != len(state) or tuple(image.shape[1:]) != (*camera_size, 3):
+            raise UsageError(f"predict expects {expected}; got an image batch of shape {image.shape}")
