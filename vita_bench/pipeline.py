@@ -41,6 +41,7 @@ from vita_bench.policies.runner import camera_size
 from vita_bench.runspec import DemoSpec, EvalProtocol, RunSpec
 from vita_bench.training import trainer
 from vita_bench.training.checkpoint import Checkpoint, complete_checkpoint
+from vita_bench.training.rundir import check_run_directory
 from vita_bench.training.trainer import PeriodicResult, TrainOptions, TrainResult
 from vita_bench.workspace import Workspace
 
@@ -218,8 +219,12 @@ def periodic_evaluator(spec: RunSpec, options: TrainOptions, execution: Executio
 def train(run: PlannedRun, workspace: Workspace, options: TrainOptions, execution: Execution) -> TrainResult:
     """Train (or resume, or confirm complete) the run in its directory, generating its demos if needed."""
     directory = workspace.run_directory(run.spec)
+    # before the demos: another run's checkpoint or a foreign directory is refused, and a complete
+    # run says so (from the trainer) without first announcing training
+    complete = complete_checkpoint(run.spec, directory) is not None
     store = ensure_demos(run, workspace, execution)
-    execution.say(f"training {run.spec.describe()} on {execution.device} -> {directory}")
+    if not complete:
+        execution.say(f"training {run.spec.describe()} on {execution.device} -> {directory}")
     return trainer.train(run.spec, run.config, store, directory, options, execution.device,
                          periodic_eval=periodic_evaluator(run.spec, options, execution) if options.eval_every else None,
                          progress=execution.progress, say=execution.say)
@@ -279,7 +284,7 @@ def import_checkpoint(policy: str, path: str | Path, task: str | None, obs_mode:
     module, _, function = hook.partition(":")
     ckpt = getattr(importlib.import_module(module), function)(Path(path), task, obs_mode, overrides, statistics)
     directory = workspace.run_directory(ckpt.run)
-    last = directory / "last.pt"
+    last = check_run_directory(directory) / "last.pt"
     if last.exists() and Checkpoint.load(last).run != ckpt.run:
         raise UsageError(ckpt.run.mismatch(Checkpoint.load(last).run, str(last)))
     directory.mkdir(parents=True, exist_ok=True)

@@ -20,7 +20,7 @@ from matplotlib.figure import Figure
 
 from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write
-from vita_bench.training.log import EVAL_PREFIX, TERM_PREFIX
+from vita_bench.training.log import EVAL_PREFIX, TERM_PREFIX, read_log_frame
 
 FORMATS = ("png", "svg")
 
@@ -50,7 +50,7 @@ def _run_log(run: str | Path) -> tuple[str, pd.DataFrame]:
     if config.is_file():
         document = json.loads(config.read_text())
         label = f"{document['run']['task']} {document['name']}"
-    return label, pd.read_csv(log)
+    return label, read_log_frame(log)
 
 
 X_AXES = {"steps": ("step", "step"), "minutes": ("train_cpu_s", "training CPU minutes"),

@@ -20,6 +20,7 @@ from vita_bench.fileio import atomic_write
 from vita_bench.policies.registry import load_policy_class
 from vita_bench.policies.runner import PolicyRunner, make_policy_spec
 from vita_bench.runspec import RunSpec
+from vita_bench.training.rundir import check_run_directory
 from vita_bench.version import __version__
 
 FORMAT_VERSION = 2
@@ -146,8 +147,9 @@ class Checkpoint:
 def complete_checkpoint(spec: RunSpec, directory: str | Path) -> Path | None:
     """``directory/last.pt`` if it holds the run ``spec`` trained to its budget (``spec.steps``), for
     imitation and RL runs alike; ``None`` when there is none yet or it stopped short (it is resumed);
-    a checkpoint of another run there is refused in one line."""
-    last = Path(directory) / "last.pt"
+    a checkpoint of another run there, or a directory holding foreign files
+    (:func:`~vita_bench.training.rundir.check_run_directory`), is refused in one line."""
+    last = check_run_directory(directory) / "last.pt"
     if not last.exists():
         return None
     held = Checkpoint.load(last)

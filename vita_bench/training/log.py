@@ -30,12 +30,31 @@ EVAL_PREFIX = "eval_"
 LOG_KINDS = ("csv", "tensorboard")
 
 
+def _unreadable(path: Path, exc: Exception) -> UsageError:
+    return UsageError(f"{path} is not a readable train_log.csv ({type(exc).__name__}: {str(exc).splitlines()[0][:120]}); "
+                      "move it aside to train the run afresh from its checkpoint's step")
+
+
 def _read(path: Path) -> tuple[list[str] | None, list[dict[str, str]]]:
     if not path.exists() or path.stat().st_size == 0:
         return None, []
-    with path.open(newline="") as f:
-        reader = csv.DictReader(f)
-        return list(reader.fieldnames or []), list(reader)
+    try:
+        with path.open(newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            return list(reader.fieldnames or []), list(reader)
+    except (UnicodeDecodeError, csv.Error) as exc:  # bytes another program wrote, or a cut file
+        raise _unreadable(path, exc) from None
+
+
+def read_log_frame(path: str | Path):
+    """``train_log.csv`` as a pandas DataFrame (for figures), or one UsageError when it is not text CSV."""
+    import pandas as pd
+
+    path = Path(path)
+    try:
+        return pd.read_csv(path, encoding="utf-8")
+    except (UnicodeDecodeError, ValueError, pd.errors.ParserError) as exc:  # EmptyDataError is a ValueError
+        raise _unreadable(path, exc) from None
 
 
 def _rewrite(path: Path, columns: list[str], rows: list[dict[str, str]]) -> None:

@@ -38,6 +38,7 @@ from vita_bench.training.checkpoint import Checkpoint
 from vita_bench.training.distributed import World, check_batch_size, check_full_batches, data_parallel, join, seed_rank
 from vita_bench.training.ema import EMA
 from vita_bench.training.log import TrainLog, write_config
+from vita_bench.training.rundir import check_run_directory
 from vita_bench.training.schedule import make_optimizer, warmup_cosine
 
 
@@ -166,6 +167,7 @@ def train(
         progress, say = False, lambda _: None
     paths = run_dir / "last.pt", run_dir / "best.pt", run_dir / "train_log.csv", run_dir / "config.json"
     if world.is_main:
+        check_run_directory(run_dir)  # a user's own files there are never overwritten
         for path in paths:
             check_writable(path)  # before any step, not at the first checkpoint
     device = join(world, device)
