@@ -208,6 +208,13 @@ def test_eval_checkpoint_infers_and_checks_policy_task_and_obs(workdir, pusht_st
     for flag, value in (("--task", "Can"), ("--policy", "fm"), ("--obs", "image")):
         assert main(["eval", "--checkpoint", str(last), flag, value, *QUICK_EVAL]) == 2
         assert f"{flag} {value} contradicts it" in one_error_line(capsys)
+    # flags that name or train a run cannot apply to a file that already is one: refused, not ignored
+    for extra in (["--set", "lr=0.5"], ["--preset", "paper"], ["--steps", "9"], ["--seed", "7"],
+                  ["--batch-size", "4"], ["--eval-every", "5"], ["--demos-path", "x.zarr"]):
+        assert main(["eval", "--checkpoint", str(last), *extra, *QUICK_EVAL]) == 2
+        assert f"{extra[0]} cannot apply with --checkpoint FILE" in one_error_line(capsys)
+    assert main(["eval", "--checkpoint", str(last), "--set", "lr=1", "--seed", "3", *QUICK_EVAL]) == 2
+    assert "--seed, --set cannot apply" in one_error_line(capsys)
     row = pd.read_csv(workdir / "results" / "results.csv").iloc[0]
     assert row.eval_checkpoint == "file" and row.checkpoint_step == 2 and len(row.checkpoint_sha256) == 16
 

@@ -37,7 +37,9 @@ def _checkpoint_to_evaluate(args, protocol, workspace, execution):
         if args.best:
             raise UsageError("--best evaluates a run's best.pt; give either --best with the run's flags or --checkpoint FILE")
         path = Path(args.checkpoint)
-        if path.suffix != ".pt" and args.policy is not None and pipeline.imports_checkpoints(args.policy):
+        importing = path.suffix != ".pt" and args.policy is not None and pipeline.imports_checkpoints(args.policy)
+        _refuse_flags_a_checkpoint_ignores(args, importing)
+        if importing:
             # a foreign file, e.g. model.zip, read by the policy's checkpoint_importer hook
             path = pipeline.import_checkpoint(args.policy, path, args.task, args.obs, parse_overrides(args.set),
                                               workspace, args.vecnormalize)
@@ -59,6 +61,25 @@ def _checkpoint_to_evaluate(args, protocol, workspace, execution):
     path = pipeline.checkpoint_of(workspace.run_directory(run.spec), protocol)
     print(f"evaluating {path} ({run.spec.describe()})")
     return path, run.spec
+
+
+IGNORED_WITH_CHECKPOINT = ("seed", "preset", "set", "steps", "batch_size", "demo_episodes", "demo_seed", "demos_path",
+                           "data", "runs", "run_dir", "eval_every", "eval_episodes", "demo_workers", "log")
+"""Flags that name or train a run: a checkpoint file already is one, so with --checkpoint they could only
+be ignored (an imported model file still takes --set, --runs and --run-dir: see IMPORT_FLAGS)."""
+IMPORT_FLAGS = ("set", "runs", "run_dir")
+
+
+def _refuse_flags_a_checkpoint_ignores(args, importing: bool) -> None:
+    """With --checkpoint, a flag from :data:`IGNORED_WITH_CHECKPOINT` given a value other than its
+    default is refused in one line (it used to be ignored silently, e.g. ``--set lr=0.5``)."""
+    given = [name for name in IGNORED_WITH_CHECKPOINT
+             if getattr(args, name) != args.flag_defaults[name] and not (importing and name in IMPORT_FLAGS)]
+    if given:
+        flags = ", ".join("--" + name.replace("_", "-") for name in given)
+        raise UsageError(f"{flags} cannot apply with --checkpoint FILE: the file holds its run's config and training; "
+                         "leave {} out, or evaluate the run the flags name without --checkpoint".format(
+                             "it" if len(given) == 1 else "them"))
 
 
 def cmd_eval(args) -> int:
@@ -121,4 +142,4 @@ def register(sub) -> None:
                    help="inference precision of rollouts and latency: fp32 (default), bf16 (CUDA or a CPU with "
                         "native bf16) or int8 (dynamic int8 Linear layers, CPU); part of the protocol")
     add_video_args(p, "evaluation")
-    p.set_defaults(func=cmd_eval)
+    p.set_defaults(func=cmd_eval, flag_defaults={name: p.get_default(name) for name in IGNORED_WITH_CHECKPOINT})
