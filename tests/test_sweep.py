@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import os
+import socket
+import subprocess
+import sys
+
 import pandas as pd
 import pytest
 from helpers.cli import TINY, one_error_line
@@ -83,8 +88,8 @@ def test_sweep_without_tasks_is_one_error_line(workdir, capsys):
 
 @pytest.fixture(scope="module")
 def local_ray():
-    """A local Ray instance for this module's one Ray test. Under xdist it is the only Ray of the suite
-    (no group needed); Ray picks its own free ports and session directory besides."""
+    """A local Ray instance for this module's Ray tests (marked ``xdist_group("local_ray")``, so one
+    worker starts it once); Ray picks its own free ports and session directory besides."""
     ray = pytest.importorskip("ray")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     yield
@@ -99,6 +104,7 @@ def _sweep_flags(store, *extra: str) -> list[str]:
     return flags + list(extra)
 
 
+@pytest.mark.xdist_group("local_ray")  # the tests of the module's one Ray instance share a worker
 def test_local_ray_sweep_records_skips_and_survives_a_failing_job(local_ray, workdir, pusht_store_path, capsys):
     # lr=1e30 diverges (a non-finite loss or non-finite actions): that job fails, the other finishes.
     assert main(_sweep_flags(pusht_store_path, "--seeds", "0", "--set-grid", "lr=3e-4,1e30", "--retries", "0")) == 1
@@ -133,3 +139,49 @@ def test_done_keys_read_ids_as_text(tmp_path):
     path = tmp_path / "results.csv"
     path.write_text(",".join(RESULT_COLUMNS) + "\n" + ",".join(row.values()) + "\n")
     assert done_keys(path) == {("0123456789", "12e45678")}
+
+
+def _sweep_in_a_process(workdir, flags: list[str]) -> subprocess.CompletedProcess:
+    """``vita-bench sweep`` in its own process, bounded in time: a hang fails the test instead of the suite."""
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    return subprocess.run([sys.executable, "-m", "vita_bench", *flags], cwd=workdir, env=env, capture_output=True,
+                          text=True, timeout=300)
+
+
+def _one_line(proc: subprocess.CompletedProcess) -> str:
+    """The one error line (exit 2, no traceback; Ray's own INFO lines about connecting may come before it)."""
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    ours = [line for line in lines if line.startswith("vita-bench:")]
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr and ours == lines[-1:], proc.stderr
+    assert ours[0].startswith("vita-bench: error:")
+    return ours[0]
+
+
+def test_an_address_where_nothing_listens_is_one_line_not_endless_retries(workdir, pusht_store_path):
+    with socket.socket() as probe:  # a port nothing listens on once it is closed again
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    proc = _sweep_in_a_process(workdir, _sweep_flags(pusht_store_path, "--seeds", "0", "--address", f"127.0.0.1:{port}"))
+    assert f"cannot reach Ray at 127.0.0.1:{port}: nothing accepts a connection there" in _one_line(proc)
+
+
+def test_ray_addresses_are_checked():
+    from vita_bench.sweep.cluster import host_and_port
+
+    assert host_and_port("10.0.0.1:6379") == ("10.0.0.1", 6379)
+    assert host_and_port("ray://head:10001") == ("head", 10001) and host_and_port("auto") is None
+    for bad in ("localhost", "head:port", ":6379", "head:0"):
+        with pytest.raises(UsageError, match="expected HOST:PORT"):
+            host_and_port(bad)
+
+
+@pytest.mark.xdist_group("local_ray")
+def test_a_job_no_node_can_run_is_one_line_not_an_endless_wait(local_ray, workdir, pusht_store_path):
+    import ray
+
+    address = ray.get_runtime_context().gcs_address
+    proc = _sweep_in_a_process(workdir, _sweep_flags(pusht_store_path, "--seeds", "0", "--address", address,
+                                                     "--gpus-per-job", "1000"))
+    line = _one_line(proc)
+    assert "each job asks for 1 CPUs and 1000 GPUs" in line and "no job could start" in line
+    assert not list(workdir.glob("runs/*/*/sweep-job.log"))  # nothing was submitted

@@ -26,6 +26,7 @@ from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write
 from vita_bench.leaderboard.results import append_rows, check_store, done_keys
 from vita_bench.progress import progress_bar
+from vita_bench.sweep.cluster import check_feasible, check_reachable
 from vita_bench.sweep.grid import Job, sweep_id
 from vita_bench.sweep.job import JobOutcome
 from vita_bench.workspace import Workspace
@@ -82,13 +83,17 @@ def _status_row(job: Job, index: int) -> dict:
             "node": "", "row_id": "", "error": ""}
 
 
-def _start_ray(address: str | None, cpus: float) -> bool:
-    """Connect to (or start) Ray; True when this call started it (and so shuts it down)."""
+def _start_ray(address: str | None, cpus: float, gpus: float = 0.0) -> bool:
+    """Connect to (or start) Ray, refusing an address that does not answer and a request no node can
+    run (:mod:`vita_bench.sweep.cluster`); True when this call started it (and so shuts it down)."""
     import ray
 
     if ray.is_initialized():
+        check_feasible(cpus, gpus)
         return False
     address = address or os.environ.get("RAY_ADDRESS")
+    if address:
+        check_reachable(address)
     try:
         if address:
             ray.init(address=address, log_to_driver=False)
@@ -97,6 +102,11 @@ def _start_ray(address: str | None, cpus: float) -> bool:
     except (ConnectionError, RuntimeError, ValueError) as exc:
         raise UsageError(f"cannot start or reach Ray{f' at {address}' if address else ''}: "
                          f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from exc
+    try:
+        check_feasible(cpus, gpus)
+    except UsageError:
+        ray.shutdown()
+        raise
     return True
 
 
@@ -128,7 +138,7 @@ def run_sweep(jobs: list[Job], options: SweepOptions, say: Callable[[str], None]
     if not todo:
         return SweepReport(pd.DataFrame(rows, columns=STATUS_COLUMNS), path)
 
-    started = _start_ray(options.address, options.cpus_per_job)
+    started = _start_ray(options.address, options.cpus_per_job, options.gpus_per_job)
     # max_retries=0: a failed job is retried by the loop below, which records each attempt.
     remote = ray.remote(num_cpus=options.cpus_per_job, num_gpus=options.gpus_per_job, max_retries=0)(ray_job)
     execution = _execution_flags(options)

@@ -103,9 +103,11 @@ def load_sweep_file(path: str | Path) -> dict[str, Any]:
     """A YAML (``.yaml``/``.yml``) or TOML (``.toml``) sweep file -> SweepSpec keyword arguments."""
     path = Path(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise UsageError(f"cannot read sweep file {path}: {exc.strerror or exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise UsageError(f"sweep file {path} is not UTF-8 text (byte {exc.start}); YAML and TOML sweep files are") from None
     try:
         if path.suffix in (".yaml", ".yml"):
             import yaml

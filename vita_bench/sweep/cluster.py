@@ -1,0 +1,57 @@
+"""Before a sweep submits anything: the Ray cluster must answer, and its nodes must be able to run a job.
+
+Without these checks ``--address HOST:PORT`` with nothing there retried forever (Ray's warnings only),
+and a job asking for more than any node has (``--gpus-per-job 1`` on a machine without a GPU) waited
+forever as an infeasible request. Both are one line and exit 2, within :data:`CONNECT_TIMEOUT_S`.
+"""
+
+from __future__ import annotations
+
+import socket
+
+from vita_bench.errors import UsageError
+
+CONNECT_TIMEOUT_S = 10.0
+"""How long the cluster's address may take to accept a connection."""
+
+
+def host_and_port(address: str) -> tuple[str, int] | None:
+    """``HOST:PORT`` (or ``ray://HOST:PORT``) of a Ray address; ``None`` for ``auto`` (Ray finds the
+    cluster of this machine itself, and says so at once when there is none)."""
+    text = address.strip()
+    if text == "auto":
+        return None
+    text = text.removeprefix("ray://")
+    host, sep, port = text.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise UsageError(f"bad Ray address {address!r}: expected HOST:PORT (e.g. 10.0.0.1:6379), ray://HOST:PORT or auto")
+    return host.strip("[]"), int(port)
+
+
+def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
+    """Refuse, in one line, an address where nothing accepts a connection within ``timeout`` seconds."""
+    target = host_and_port(address)
+    if target is None:
+        return
+    try:
+        with socket.create_connection(target, timeout=timeout):
+            pass
+    except OSError as exc:
+        reason = "no answer" if isinstance(exc, TimeoutError) else (exc.strerror or type(exc).__name__).lower()
+        raise UsageError(f"cannot reach Ray at {address}: nothing accepts a connection there within {timeout:g} s "
+                         f"({reason}); start the cluster (`ray start --head`) or leave --address and RAY_ADDRESS "
+                         "unset for a local instance") from None
+
+
+def check_feasible(cpus: float, gpus: float) -> None:
+    """Refuse a job that no alive node of the connected cluster can ever run (it would wait forever)."""
+    import ray
+
+    nodes = [node.get("Resources", {}) for node in ray.nodes() if node.get("Alive")]
+    if any(res.get("CPU", 0.0) >= cpus and res.get("GPU", 0.0) >= gpus for res in nodes):
+        return
+    best_cpu = max((res.get("CPU", 0.0) for res in nodes), default=0.0)
+    best_gpu = max((res.get("GPU", 0.0) for res in nodes), default=0.0)
+    raise UsageError(f"each job asks for {cpus:g} CPUs and {gpus:g} GPUs (--cpus-per-job, --gpus-per-job), but no node "
+                     f"of the Ray cluster has that ({len(nodes)} nodes; at most {best_cpu:g} CPUs and {best_gpu:g} GPUs "
+                     "on one): no job could start; ask for less or add a node that has it")
