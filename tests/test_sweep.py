@@ -185,3 +185,9 @@ def test_a_job_no_node_can_run_is_one_line_not_an_endless_wait(local_ray, workdi
     line = _one_line(proc)
     assert "each job asks for 1 CPUs and 1000 GPUs" in line and "no job could start" in line
     assert not list(workdir.glob("runs/*/*/sweep-job.log"))  # nothing was submitted
+
+
+def test_a_non_utf8_sweep_file_is_one_line(workdir, capsys):
+    (workdir / "sweep.yaml").write_bytes(b"tasks: [PushT]\npolicies: [vita]\n# \xff\xfe\n")
+    assert main(["sweep", "--file", "sweep.yaml"]) == 2
+    assert "sweep.yaml is not UTF-8 text" in one_error_line(capsys)

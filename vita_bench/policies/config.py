@@ -11,6 +11,7 @@ import ast
 import dataclasses
 import inspect
 import json
+import math
 import textwrap
 import typing
 from dataclasses import dataclass
@@ -81,6 +82,7 @@ class PolicyConfig:
         Subclasses extend it (call ``super().validate()``) with :func:`check_choice`,
         :func:`check_positive` and :func:`check_nonnegative`.
         """
+        check_finite_fields(self)
         check_choice(self, "optimizer", OPTIMIZER_NAMES)
         if self.variants:
             check_choice(self, "variant", self.variants)
@@ -139,6 +141,15 @@ def _check_each(config: Any, names: tuple[str, ...], ok, expected: str) -> None:
             raise UsageError(f"bad value {value!r} for {name}: expected {expected}")
 
 
+def check_finite_fields(config: Any) -> None:
+    """Every float of the config (tuples included) is finite: NaN and inf are refused by name."""
+    for f in dataclasses.fields(config):
+        value = getattr(config, f.name)
+        values = value if isinstance(value, tuple) else (value,)
+        if any(isinstance(v, float) and not math.isfinite(v) for v in values):
+            raise UsageError(f"bad value {value!r} for {f.name}: expected a finite number")
+
+
 def check_positive(config: Any, *names: str) -> None:
     _check_each(config, names, lambda v: v > 0, "a number > 0")
 
@@ -175,7 +186,12 @@ def _coerce(value: str, annotation: Any, key: str) -> Any:
             if value.lower() in ("0", "false", "no", "off"):
                 return False
             raise ValueError(value)
-        if annotation in (int, float, str):
+        if annotation is float:
+            number = float(value)
+            if not math.isfinite(number):  # inf passed validation and diverged at the first step
+                raise UsageError(f"bad value {value!r} for {key}: expected a finite number")
+            return number
+        if annotation in (int, str):
             return annotation(value)
     except ValueError:
         raise UsageError(f"bad value {value!r} for {key}: expected {annotation.__name__}") from None

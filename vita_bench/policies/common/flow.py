@@ -19,6 +19,9 @@ def ot_pair_indices(x0: torch.Tensor, x1: torch.Tensor, generator: torch.Generat
     b = x1.detach().flatten(1).double().cpu()
     cost = torch.cdist(a, b).pow(2).numpy()
     n = len(a)
+    if not np.isfinite(cost).all():  # a diverged run's latents: keep the pairs, so its loss is non-finite
+        identity = torch.arange(n)  # and the trainer stops it in one line (the OT solver has no plan)
+        return identity.to(x0.device), identity.to(x1.device)
     plan = ot.emd(np.full(n, 1.0 / n), np.full(n, 1.0 / n), cost)
     probs = torch.from_numpy(plan.reshape(-1)).clamp_min(0)
     flat = torch.multinomial(probs / probs.sum(), n, replacement=True, generator=generator)
