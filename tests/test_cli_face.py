@@ -96,3 +96,61 @@ def test_field_docs_inherit_unless_redefined():
     assert docs["lr"].startswith("Peak learning rate")  # redefined without a docstring: the base's
     assert docs["ema"] == "LeRobot's ACT keeps no EMA weights."  # redefined with one: its own
     assert "presets" not in docs and "variants" not in docs  # class variables are no fields
+
+
+def _all_parsers(parser: argparse.ArgumentParser):
+    yield parser
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in dict.fromkeys(action.choices.values()):
+                yield from _all_parsers(sub)
+
+
+def test_abbreviated_flags_are_refused_on_every_parser(capsys):
+    """``--episode 5`` used to be taken for ``--episodes 5``; every parser has allow_abbrev off, and
+    the error points to the subcommand's help, not the top-level one."""
+    parsers = list(_all_parsers(build_parser()))
+    assert len(parsers) > 10 and all(p.allow_abbrev is False for p in parsers)
+    with pytest.raises(SystemExit) as exit_:
+        main(["eval", "--policy", "vita", "--task", "PushT", "--episode", "5"])
+    assert exit_.value.code == 2
+    line = one_error_line(capsys)
+    assert "unrecognized arguments: --episode 5" in line and "(see `vita-bench eval --help`)" in line
+
+
+def test_rl_has_a_description_and_the_seed_default_of_every_command():
+    rl, train = subparsers(build_parser())["rl"], subparsers(build_parser())["train"]
+    assert rl.description and "Stable-Baselines3" in rl.description
+    assert rl.get_default("seed") == train.get_default("seed") == 42
+
+
+def test_the_default_observation_mode_is_said(pusht_store_path, capsys):
+    """Without --obs the run is an image run: the first line says so and how to ask for state."""
+    from types import SimpleNamespace
+
+    from vita_bench.cli.context import OBS_DEFAULT_LINE, plan_from_args
+    from vita_bench.pipeline import Execution
+    from vita_bench.workspace import Workspace
+
+    said = []
+    args = SimpleNamespace(task="PushT", policy="vita", obs=None, preset="cpu", set=None, seed=42, steps=2,
+                           batch_size=None, demo_episodes=None, demo_seed=0, demos_path=None)
+    run = plan_from_args(args, Workspace(), Execution(say=said.append))
+    assert run.spec.obs_mode == "image" and said[0] == OBS_DEFAULT_LINE
+    assert "observation: image (the default" in OBS_DEFAULT_LINE and "--obs state" in OBS_DEFAULT_LINE
+    said.clear()
+    plan_from_args(SimpleNamespace(**{**vars(args), "obs": "image"}), Workspace(), Execution(say=said.append))
+    assert OBS_DEFAULT_LINE not in said
+
+
+def test_small_wording():
+    from vita_bench.recipes import duration_text
+
+    assert duration_text(60) == "1 minute" and duration_text(20) == "1 minute" and duration_text(150) == "2 minutes"
+
+
+def test_an_sb3_assertion_stays_out_of_the_wrong_algorithm_line(tmp_path):
+    from vita_bench.rl.sb3.safe_load import _not_a_model
+
+    line = str(_not_a_model(tmp_path / "model.zip", "ddpg", AssertionError("len(net_arch) internal SB3 text")))
+    assert "internal SB3" not in line and "do not build ddpg's policy" in line

@@ -24,7 +24,9 @@ def test_ppo_on_state_and_pixels_trains_saves_and_gets_a_row(workdir, capsys):
     assert main(["rl", "--algo", "ppo", "--task", "PushT", *TINY_PPO, "--set", "n_timesteps=256", *QUICK]) == 0
     assert main(["rl", "--algo", "ppo", "--task", "PushT", "--obs", "image", *TINY_PPO, "--set", "n_timesteps=128",
                  *QUICK]) == 0
-    state_dir, image_dir = (next(workdir.glob(f"runs/PushT/sb3-ppo-{obs}-seed0-*")) for obs in ("state", "image"))
+    assert capsys.readouterr().out.count("latency per chunk (batch 1, cpu)") == 2  # as eval prints it
+    # seed 42 by default, as every command
+    state_dir, image_dir = (next(workdir.glob(f"runs/PushT/sb3-ppo-{obs}-seed42-*")) for obs in ("state", "image"))
     for directory in (state_dir, image_dir):
         assert {p.name for p in directory.iterdir()} >= {"model.zip", "vecnormalize.pkl", "progress.csv", "last.pt"}
     ckpt = Checkpoint.load(state_dir / "last.pt")

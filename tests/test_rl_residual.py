@@ -30,7 +30,7 @@ def residual_run(tmp_path_factory, vita_checkpoint):
     results = root / "results.csv"
     assert main(["rl", "--algo", "sac", "--task", "PushT", "--residual-over", str(vita_checkpoint), *TINY_SAC,
                  "--runs", str(root / "runs"), "--results", str(results), *QUICK]) == 0
-    return next((root / "runs").glob("PushT/sb3-sac-residual-state-seed0-*")), results
+    return next((root / "runs").glob("PushT/sb3-sac-residual-state-seed42-*")), results
 
 
 # xdist_group: one worker trains the residual SAC of residual_run for these tests

@@ -195,7 +195,7 @@ def rl_runs(tmp_path_factory):
     for algo, flags in (("ppo", TINY_PPO), ("sac", TINY_SAC)):
         assert main(["rl", "--algo", algo, "--task", "PushT", *flags, "--runs", str(root / "runs"),
                      "--results", str(root / "results.csv"), *QUICK]) == 0
-    return {algo: next((root / "runs").glob(f"PushT/sb3-{algo}-state-seed0-*")) for algo in ("ppo", "sac")}
+    return {algo: next((root / "runs").glob(f"PushT/sb3-{algo}-state-seed42-*")) for algo in ("ppo", "sac")}
 
 
 @pytest.mark.parametrize("algo", ["ppo", "sac"])

@@ -94,7 +94,8 @@ def duration_text(seconds: float) -> str:
         return f"{seconds / 86400:.1f} days"
     if seconds >= 2 * 3600:
         return f"{seconds / 3600:.0f} hours"
-    return f"{seconds / 60:.0f} minutes"
+    minutes = max(1, round(seconds / 60))
+    return f"{minutes} minute{'s' if minutes != 1 else ''}"
 
 
 def _paper_cost(run: Planned, device: torch.device) -> str:

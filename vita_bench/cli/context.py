@@ -25,11 +25,17 @@ def execution_from_args(args):
                      device=resolve_device(args.device), demo_workers=args.demo_workers, progress=not args.quiet)
 
 
+OBS_DEFAULT_LINE = ("observation: image (the default, the paper's setting; --obs state trains on proprio + "
+                    "environment state, as the CPU examples do)")
+
+
 def plan_from_args(args, workspace: Workspace, execution, choose_recipe: bool = True):
     """The run the flags name on this machine (:func:`vita_bench.pipeline.plan`: it may take the CPU
     image recipe), or exactly as named when ``choose_recipe`` is off (a torchrun rank)."""
     from vita_bench import pipeline
 
+    if args.obs is None and choose_recipe:  # the default is easy to miss: every CPU example says --obs state
+        execution.say(OBS_DEFAULT_LINE)
     request = pipeline.RunRequest(args.task, args.policy, args.obs or "image", args.preset, parse_overrides(args.set),
                                   args.seed, args.steps, args.batch_size, args.demo_episodes, args.demo_seed,
                                   args.demos_path)
@@ -53,6 +59,16 @@ def video_request_from_args(args):
     from vita_bench.evaluation.video import VideoRequest
 
     return VideoRequest(args.videos, args.videos_of).validate()
+
+
+def print_measurements(row) -> None:
+    """The latency and memory lines of an evaluated row (eval and rl print the same)."""
+    print(f"latency per chunk (batch 1, {row.device}): {row.latency_ms_median:.2f} ms median, "
+          f"{row.latency_ms_p90:.2f} ms p90; head only {row.head_latency_ms_median:.2f} / "
+          f"{row.head_latency_ms_p90:.2f} ms")
+    print(f"peak inference memory (head): {row.peak_infer_mem_bytes / 2**20:.2f} MiB "
+          f"[{row.memory_method}]; parameters {row.params_total / 1e6:.2f} M "
+          f"({row.params_head / 1e6:.2f} M without the observation encoder)")
 
 
 def print_row(row) -> None:

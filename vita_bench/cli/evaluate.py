@@ -8,6 +8,7 @@ from pathlib import Path
 from vita_bench.cli.context import (
     execution_from_args,
     plan_from_args,
+    print_measurements,
     print_row,
     train_options_from_args,
     video_request_from_args,
@@ -50,7 +51,8 @@ def _checkpoint_to_evaluate(args, protocol, workspace, execution):
         for flag, given, held in (("--policy", args.policy, run.policy), ("--task", args.task, run.task),
                                   ("--obs", args.obs, run.obs_mode)):
             if given is not None and given != held:
-                raise UsageError(f"{path} holds a {run.obs_mode}-observation {run.policy!r} policy for task "
+                raise UsageError(f"{path} holds {'an' if run.obs_mode == 'image' else 'a'} {run.obs_mode}-observation "
+                                 f"{run.policy!r} policy for task "
                                  f"{run.task!r}; {flag} {given} contradicts it")
         print(f"evaluating {path} ({run.describe()})")
         return path, run
@@ -108,12 +110,7 @@ def cmd_eval(args) -> int:
         outputs = save_eval_outputs(result, workspace.results, recorder.finish() if recorder else [])
     row = result.row
     print_row(row)
-    print(f"latency per chunk (batch 1, {row.device}): {row.latency_ms_median:.2f} ms median, "
-          f"{row.latency_ms_p90:.2f} ms p90; head only {row.head_latency_ms_median:.2f} / "
-          f"{row.head_latency_ms_p90:.2f} ms")
-    print(f"peak inference memory (head): {row.peak_infer_mem_bytes / 2**20:.2f} MiB "
-          f"[{row.memory_method}]; parameters {row.params_total / 1e6:.2f} M "
-          f"({row.params_head / 1e6:.2f} M without the observation encoder)")
+    print_measurements(row)
     print(f"appended to {path} (episodes in {episodes_path(path)}); eval_info.json"
           + (" and videos" if videos else "") + f" in {outputs}")
     return 0

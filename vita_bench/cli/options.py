@@ -44,6 +44,7 @@ class Parser(argparse.ArgumentParser):
 
     def __init__(self, *args, **kwargs):
         kwargs.setdefault("formatter_class", HelpFormatter)
+        kwargs.setdefault("allow_abbrev", False)  # `--episode 5` must not silently mean --episodes
         if "\n" not in (kwargs.get("description") or "\n"):  # one-paragraph descriptions are wrapped here
             kwargs["description"] = textwrap.fill(kwargs["description"], 96)
         super().__init__(*args, **kwargs)
@@ -54,7 +55,20 @@ class Parser(argparse.ArgumentParser):
         return super().format_help()
 
     def error(self, message: str):
-        self.exit(2, f"{self.prog}: error: {message} (see `{self.prog} --help`)\n")
+        self.exit(2, f"{self.prog}: error: {message} (see `{self._help_prog} --help`)\n")
+
+    _help_prog = property(lambda self: getattr(self, "_command_prog", None) or self.prog)
+    """Whose help the error line points to: the subcommand's when one was chosen (see parse_args)."""
+
+    def parse_args(self, args=None, namespace=None):
+        """As argparse's, but an unknown flag after a subcommand points to that subcommand's help
+        (argparse reports it from the top-level parser, whose help does not list the flag)."""
+        parsed, extras = self.parse_known_args(args, namespace)
+        if extras:
+            command = getattr(parsed, "command", None)
+            self._command_prog = f"{self.prog} {command}" if command else None
+            self.error(f"unrecognized arguments: {' '.join(extras)}")
+        return parsed
 
 
 def whole_number(minimum: int, maximum: int | None = None) -> Callable[[str], int]:

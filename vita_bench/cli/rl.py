@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from vita_bench.cli.context import print_row, workspace_from_args
+from vita_bench.cli.context import print_measurements, print_row, workspace_from_args
 from vita_bench.cli.options import (
     DEFAULT_RESULTS,
     DEFAULT_RUNS,
@@ -32,20 +32,25 @@ def cmd_rl(args) -> int:
     evaluated = pipeline.evaluate(result.checkpoint, protocol, execution)
     path = pipeline.record(evaluated, workspace.results)
     print_row(evaluated.row)
+    print_measurements(evaluated.row)
     print(f"appended to {path}")
     return 0
 
 
 def register(sub) -> None:
     """The ``rl`` command."""
-    p = sub.add_parser("rl", help="train a Stable-Baselines3 agent on a task's reward, then evaluate it")
+    p = sub.add_parser("rl", help="train a Stable-Baselines3 agent on a task's reward, then evaluate it",
+                       description="Train a Stable-Baselines3 agent (PPO, SAC, ...) on a task's dense reward with the "
+                                   "hyperparameters of vita_bench/rl/hyperparams/ALGO.yml, or a bounded residual over a "
+                                   "frozen imitation checkpoint (--residual-over), then evaluate it like `eval` and "
+                                   "append its row to the results store; running it again evaluates the trained run.")
     from vita_bench.rl import RL_ALGOS
 
     p.add_argument("--algo", required=True, choices=RL_ALGOS, help="SB3 algorithm")
     p.add_argument("--task", required=True, type=task_name, metavar="TASK", help="a task name from `vita-bench tasks`")
     p.add_argument("--obs", choices=["state", "image"], default="state",
                    help="observation mode: state (default) or image (agent_pos + the task's camera)")
-    p.add_argument("--seed", type=seed_int, default=0, help="training seed (default 0)")
+    p.add_argument("--seed", type=seed_int, default=42, help="training seed (default 42, as every command)")
     p.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a hyperparameter of vita_bench/rl/hyperparams/ALGO.yml (value read as YAML), "
                         "e.g. n_timesteps=1e5")

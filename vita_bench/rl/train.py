@@ -73,7 +73,7 @@ def _default(algo: str, name: str):
     return inspect.signature(algorithm_class(algo).__init__).parameters[name].default
 
 
-def plan_rl(task: str, algo: str, obs_mode: str = "state", seed: int = 0,
+def plan_rl(task: str, algo: str, obs_mode: str = "state", seed: int = 42,
             overrides: dict[str, str] | None = None, residual_over: str | Path | None = None) -> RLRun:
     """Validate an RL run (task, algorithm, hyperparameters, the base of a residual) and name it."""
     get_task(task)

@@ -183,7 +183,8 @@ def import_sb3_model(model_path: str | Path, task: str, algo: str, obs_mode: str
     model = load_model(model_path, algo)
     held = "image" if hasattr(model.observation_space, "spaces") else "state"
     if obs_mode is not None and obs_mode != held:
-        raise UsageError(f"{model_path} is a {held}-observation model; --obs {obs_mode} contradicts it")
+        raise UsageError(f"{model_path} is {'an' if held == 'image' else 'a'} {held}-observation model; "
+                         f"--obs {obs_mode} contradicts it")
     spec = make_policy_spec(task, held, SB3Policy)
     _check_spaces(model, spec, model_path, residual is not None)
     if residual is None:

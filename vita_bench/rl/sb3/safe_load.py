@@ -107,6 +107,8 @@ def read_sb3_model(path: str | Path, algo: str) -> SB3File:
 
 
 def _not_a_model(path: Path, algo: str, cause) -> UsageError:
+    if isinstance(cause, AssertionError):  # SB3's own argument asserts: their text is SB3-internal
+        cause = f"its spaces and network do not build {algo}'s policy"
     reason = f"{type(cause).__name__}: {str(cause).splitlines()[0] if str(cause) else ''}" \
         if isinstance(cause, BaseException) else cause
     return UsageError(f"{path} is not a Stable-Baselines3 {algo} model ({reason}); give --set algo=ALGO of the model")
