@@ -66,7 +66,9 @@ class Parser(argparse.ArgumentParser):
         parsed, extras = self.parse_known_args(args, namespace)
         if extras:
             command = getattr(parsed, "command", None)
-            self._command_prog = f"{self.prog} {command}" if command else None
+            nested = getattr(parsed, command, None) if command else None  # `plot curves`: dest is the command
+            self._command_prog = (f"{self.prog} {command}" + (f" {nested}" if isinstance(nested, str) else "")
+                                  if command else None)
             self.error(f"unrecognized arguments: {' '.join(extras)}")
         return parsed
 
