@@ -77,3 +77,76 @@ def test_plot_leaderboard_draws_every_configuration(tmp_path, capsys):
     assert svg.count("PushT: success") == 1 and svg.count("Can: success") == 1
     with pytest.raises(Exception, match="no rows to plot"):
         plot_leaderboard(table.iloc[:0], tmp_path / "empty")
+
+
+def policy_run(directory, terms, periodic):
+    """A run logging its own loss terms (``terms``: names), with periodic evaluations or without."""
+    log = TrainLog(directory / "train_log.csv", 0)
+    for step in (1, 2, 3):
+        ok = 0.1 * step if periodic else None
+        log.write(10 * step, 1.0 / step, 1e-4, 5.0, ok, {t: 0.5 / step for t in terms},
+                  {"coverage": 0.2 * step} if periodic else None, (30.0 * step, 45.0 * step))
+    log.close()
+    return directory
+
+
+def colours_by_label(fig):
+    """{panel title: {run label: line colour}} and the legend's {run label: colour}."""
+    from matplotlib.colors import to_hex
+
+    panels = {ax.get_title(): {line.get_label(): to_hex(line.get_color()) for line in ax.get_lines()
+                               if not line.get_label().startswith("_")}
+              for ax in fig.axes if ax.get_visible()}
+    legend = fig.legends[0]
+    entries = {text.get_text(): to_hex(handle.get_color()) for text, handle in zip(legend.get_texts(), legend.legend_handles)}
+    return panels, entries
+
+
+def test_a_run_keeps_its_colour_in_every_panel_whatever_the_others_log(tmp_path):
+    """The colour bug of issue 29: runs of two policies (different loss terms), one with periodic
+    evaluation and one without; in both orders every panel's curve has its legend entry's colour."""
+    from vita_bench.plots import curves_figure
+
+    vita = policy_run(tmp_path / "vita", ["fm", "flc", "fld", "ae"], periodic=False)
+    dp = policy_run(tmp_path / "dp", ["diffusion"], periodic=True)
+    for order in ([vita, dp], [dp, vita]):
+        panels, legend = colours_by_label(curves_figure(order))
+        assert sorted(legend) == ["dp", "vita"] and len(set(legend.values())) == 2
+        drawn = 0
+        for title, lines in panels.items():
+            for label, colour in lines.items():
+                assert colour == legend[label], f"{label} in panel {title!r} is not its legend colour"
+                drawn += 1
+        assert drawn == 2 + 4 + 1 + 2  # loss twice, vita's four terms, dp's term, dp's success and coverage
+
+
+def test_curve_panels_have_readable_titles_and_y_labels(tmp_path):
+    from vita_bench.plots import CURVE_LABELS, curves_figure
+
+    run = policy_run(tmp_path / "vita", ["fm", "flc", "ae", "enc_nce", "my_term"], periodic=True)
+    axes = [ax for ax in curves_figure([run]).axes if ax.get_visible()]
+    titles = {ax.get_title(): ax.get_ylabel() for ax in axes}
+    assert titles["flow latent consistency (MSE)"] == "MSE"
+    assert titles["action autoencoder reconstruction (L1)"] == "L1"
+    assert titles[CURVE_LABELS["loss_enc_nce"][0]] == "InfoNCE"
+    assert titles["periodic evaluation: success rate"] == "success rate"
+    assert titles["loss term my_term"] == "my_term"  # a plugin's own term: named after its column
+    assert not {"ae", "flc", "enc_nce", "fm"} & set(titles) and all(titles.values())
+
+
+def test_plot_leaderboard_marks_a_zero_row_with_its_value_and_episodes(tmp_path):
+    """A 0% configuration has a zero-width bar: it still gets a marker at 0 and "0% (0/150 episodes)"."""
+    from vita_bench.plots import leaderboard_figure
+
+    rows = results_rows(6)
+    rows["task"], rows["policy"] = "PushT", ["vita", "fm"] * 3
+    rows["config_id"] = rows["task"] + rows["policy"]
+    rows.loc[rows.policy == "fm", "successes"] = 0
+    rows["success_rate"] = rows["successes"] / rows["episodes"]
+    table = leaderboard(rows)
+    fig = leaderboard_figure(table)
+    (ax,) = fig.axes
+    texts = [t.get_text() for t in ax.texts]
+    assert "0% (0/150 episodes)" in texts
+    markers = [line for line in ax.get_lines() if line.get_marker() == "o"]
+    assert markers and 0.0 in markers[0].get_xdata()

@@ -3,7 +3,8 @@
 - :func:`plot_curves`: for each run directory, ``train_log.csv``'s total loss, each ``loss_<term>``
   and the periodic success over steps; runs overlaid, one panel per quantity.
 - :func:`plot_leaderboard`: the leaderboard's mean success per configuration with its 95%
-  interval (bootstrap over seeds, or Wilson for one seed), one panel per task.
+  interval (:func:`vita_bench.stats.seeds_wilson_interval`), a marker and the numbers on every
+  row (a 0% row too), one panel per task.
 
 Figures are drawn on :class:`matplotlib.figure.Figure` (no pyplot, no display) and written
 atomically.
@@ -14,9 +15,11 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import matplotlib
 import numpy as np
 import pandas as pd
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write
@@ -58,9 +61,45 @@ X_AXES = {"steps": ("step", "step"), "minutes": ("train_cpu_s", "training CPU mi
 """``plot curves --x``: the log column each x axis reads, and its label."""
 
 
+CURVE_LABELS = {
+    "loss": ("total training loss", "loss"),
+    "loss_fm": ("flow matching (velocity MSE)", "MSE"),
+    "loss_flc": ("flow latent consistency (MSE)", "MSE"),
+    "loss_fld": ("flow latent decoding (action L1)", "L1"),
+    "loss_ae": ("action autoencoder reconstruction (L1)", "L1"),
+    "loss_enc_nce": ("encoder InfoNCE (vision vs action latent)", "InfoNCE"),
+    "loss_flow_nce": ("flow InfoNCE (vision vs flowed latent)", "InfoNCE"),
+    "loss_kl": ("KL divergence of the latent", "KL"),
+    "loss_l1": ("action reconstruction (L1)", "L1"),
+    "loss_diffusion": ("diffusion denoising (MSE)", "MSE"),
+    "eval_success": ("periodic evaluation: success rate", "success rate"),
+    "eval_coverage": ("periodic evaluation: coverage (episode max)", "coverage"),
+    "eval_stage": ("periodic evaluation: stage reached (episode max)", "stage"),
+}
+"""``plot curves``: each train_log.csv column's panel title and y label."""
+
+
+def curve_label(column: str) -> tuple[str, str]:
+    """A column's (title, y label): from :data:`CURVE_LABELS`, else named after its prefix."""
+    if column in CURVE_LABELS:
+        return CURVE_LABELS[column]
+    if column.startswith(EVAL_PREFIX):
+        name = column.removeprefix(EVAL_PREFIX)
+        return f"periodic evaluation: {name} (episode max)", name
+    name = column.removeprefix(TERM_PREFIX)
+    return f"loss term {name}", name
+
+
 def plot_curves(runs: list[str | Path], out: str | Path, x: str = "steps") -> list[Path]:
     """Loss, loss terms, periodic success and progress metrics of ``runs`` over training steps (or
     ``x="minutes"``: CPU minutes of training, ``"wall-minutes"``: wall minutes) -> ``out``.png/.svg."""
+    return save_figure(curves_figure(runs, x), out)
+
+
+def curves_figure(runs: list[str | Path], x: str = "steps") -> Figure:
+    """The figure of :func:`plot_curves`: one panel per logged quantity, titled and y-labelled by
+    :func:`curve_label`. Each run keeps one colour in every panel (the k-th run given is colour
+    ``Ck``), also in the panels of columns some runs do not log, and the legend lists every run once."""
     if not runs:
         raise UsageError("plot curves needs at least one run directory")
     if x not in X_AXES:
@@ -81,22 +120,30 @@ def plot_curves(runs: list[str | Path], out: str | Path, x: str = "steps") -> li
     rows = -(-len(panels) // cols)
     fig = Figure(figsize=(4.2 * cols, 3.0 * rows), layout="constrained")
     axes = fig.subplots(rows, cols, squeeze=False).ravel()
+    colours = [run_colour(k) for k in range(len(logs))]
     for ax, column in zip(axes, panels):
-        for label, log in logs:
+        for (label, log), colour in zip(logs, colours):
             if column in log and log[column].notna().any():
                 data = log[["step", column]].dropna()
-                ax.plot(data["step"], data[column], marker="o" if len(data) < 20 else None, label=label)
-        ax.set_title(f"periodic {column.removeprefix(EVAL_PREFIX)}" if column.startswith(EVAL_PREFIX)
-                     else column.removeprefix(TERM_PREFIX))
+                ax.plot(data["step"], data[column], marker="o" if len(data) < 20 else None, label=label,
+                        color=colour)
+        title, y_label = curve_label(column)
+        ax.set_title(title, fontsize="medium")
         ax.set_xlabel(x_label)
+        ax.set_ylabel(y_label)
         if column == "eval_success":
             ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)
     for ax in axes[len(panels):]:
         ax.set_visible(False)
-    handles, labels = axes[0].get_legend_handles_labels()
-    fig.legend(handles, labels, loc="outside lower center", fontsize="small", ncols=1)
-    return save_figure(fig, out)
+    handles = [Line2D([], [], color=colour, marker="o") for colour in colours]
+    fig.legend(handles, [label for label, _ in logs], loc="outside lower center", fontsize="small", ncols=1)
+    return fig
+
+
+def run_colour(k: int):
+    """The k-th run's colour: matplotlib's ten-colour cycle, then the ten lighter shades of tab20."""
+    return f"C{k}" if k < 10 else matplotlib.colormaps["tab20"](2 * (k % 10) + 1)
 
 
 # -- leaderboard -------------------------------------------------------------------------------
@@ -112,8 +159,26 @@ def _config_label(row: pd.Series, with_device: bool) -> str:
     return f"{row['policy']} ({', '.join(map(str, details))}; {seeds} seed{'s' if seeds > 1 else ''})"
 
 
+TEXT_MARGIN = 0.45
+"""Room right of 100% on the leaderboard figure's x axis for each row's numbers."""
+
+
+def _bar_text(row: pd.Series) -> str:
+    """``"0% (0/150 episodes)"``: the mean success and the episodes behind it."""
+    text = f"{row['success_rate_mean']:.0%}"
+    if pd.notna(row.get("episodes_total")):
+        text += f" ({int(row['successes_total'])}/{int(row['episodes_total'])} episodes)"
+    return text
+
+
 def plot_leaderboard(table: pd.DataFrame, out: str | Path) -> list[Path]:
     """Mean success with its 95% interval per configuration, one panel per task -> ``out``.png/.svg."""
+    return save_figure(leaderboard_figure(table), out)
+
+
+def leaderboard_figure(table: pd.DataFrame) -> Figure:
+    """The figure of :func:`plot_leaderboard`: per row a bar, a marker at the mean, the interval and
+    the text of :func:`_bar_text`."""
     if table.empty:
         raise UsageError("the results store has no rows to plot; run `vita-bench eval` first")
     tasks = sorted(table["task"].unique())
@@ -124,12 +189,18 @@ def plot_leaderboard(table: pd.DataFrame, out: str | Path) -> list[Path]:
     for ax, task in zip(axes, tasks):
         rows = table[table["task"] == task].sort_values("success_rate_mean")
         mean = rows["success_rate_mean"].to_numpy(dtype=float)
-        error = np.stack([mean - rows["success_ci_low"].to_numpy(float), rows["success_ci_high"].to_numpy(float) - mean])
+        high = rows["success_ci_high"].to_numpy(float)
+        error = np.stack([mean - rows["success_ci_low"].to_numpy(float), high - mean])
         y = np.arange(len(rows))
         ax.barh(y, mean, xerr=np.clip(error, 0, None), capsize=3, color="tab:blue", alpha=0.8)
+        # a marker and the numbers on every row: a 0% bar has no width and would read as "no data"
+        ax.plot(mean, y, "o", color="tab:blue", markersize=4)
+        for k, (_, row) in enumerate(rows.iterrows()):
+            ax.text(max(high[k], mean[k]) + 0.02, k, _bar_text(row), va="center", fontsize="x-small")
         ax.set_yticks(y, [_config_label(r, with_device) for _, r in rows.iterrows()], fontsize="small")
-        ax.set_xlim(0, 1)
+        ax.set_xlim(0, 1 + TEXT_MARGIN)
+        ax.set_xticks(np.linspace(0, 1, 6))
         ax.set_title(f"{task}: success (95% interval)", fontsize="medium", loc="left")
         ax.grid(axis="x", alpha=0.3)
     axes[-1].set_xlabel("success rate")
-    return save_figure(fig, out)
+    return fig
