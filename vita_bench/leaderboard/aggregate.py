@@ -13,40 +13,36 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from vita_bench.errors import UsageError
 from vita_bench.leaderboard.schema import PROTOCOL_COLUMNS, RUN_COLUMNS
 from vita_bench.leaderboard.time_to import column_name, run_minutes
-from vita_bench.stats import wilson_interval
+from vita_bench.stats import SEEDS_INTERVAL, seeds_wilson_interval
 
 GROUP = ["config_id", "protocol_id", "device"]
 MEAN_STD = ["success_rate", "best_success_rate", "metric_mean", "latency_ms_median", "head_latency_ms_median",
             "peak_infer_mem_bytes"]
-BOOTSTRAP_RESAMPLES = 10_000
 SELECTIONS = ("last", "best")
 TIME_TO_PREFIXES = ("cpu_min_to_", "wall_min_to_")
 
 
-def seed_interval(rates: np.ndarray, successes: int, episodes: int) -> tuple[float, float]:
-    """95% interval of the mean success rate: percentile bootstrap over seeds, or for a single seed
-    the Wilson interval of its episodes."""
-    if len(rates) == 1:
-        return wilson_interval(successes, episodes)
-    if np.ptp(rates) == 0:  # every resample has the same mean
-        return float(rates[0]), float(rates[0])
-    res = stats.bootstrap((rates,), np.mean, confidence_level=0.95, n_resamples=BOOTSTRAP_RESAMPLES,
-                          method="percentile", random_state=0)
-    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+def seed_interval(successes: list[int], episodes: list[int]) -> tuple[float, float, str]:
+    """95% interval of the mean success rate and its method's name: ``wilson`` (one seed's episodes)
+    or ``wilson-seeds`` (every seed's episodes pooled, the count reduced by the seeds' spread:
+    :func:`vita_bench.stats.seeds_wilson_interval`)."""
+    low, high = seeds_wilson_interval(successes, episodes)
+    return low, high, "wilson" if len(successes) == 1 else SEEDS_INTERVAL
 
 
 def _summarize(group: pd.DataFrame) -> pd.Series:
-    rates = group["success_rate"].to_numpy(dtype=float)
-    low, high = seed_interval(rates, int(group["successes"].sum()), int(group["episodes"].sum()))
+    successes = [int(s) for s in group["successes"]]
+    episodes = [int(n) for n in group["episodes"]]
+    low, high, method = seed_interval(successes, episodes)
     first = group.iloc[0]
     out = {c: first[c] for c in RUN_COLUMNS + PROTOCOL_COLUMNS + ["metric_name"]}
     out.update(seeds=len(group), seed_list=" ".join(str(s) for s in sorted(group["seed"])),
-               success_ci_low=low, success_ci_high=high)
+               success_ci_low=low, success_ci_high=high, success_ci_method=method,
+               successes_total=sum(successes), episodes_total=sum(episodes))
     for col in MEAN_STD:
         values = pd.to_numeric(group[col], errors="coerce")
         out[f"{col}_mean"] = values.mean()
@@ -92,7 +88,8 @@ def leaderboard(results: pd.DataFrame, select: str = "last", time_to: float | No
     table = table.rename(columns={"episodes": "episodes_per_seed"})
     table["select"] = select
     first = ["task", "policy", "variant", "obs_mode", "preset", "overrides", "steps", "seeds", "select",
-             "success_rate_mean", "success_rate_std", "success_ci_low", "success_ci_high", "episodes_per_seed"]
+             "success_rate_mean", "success_rate_std", "success_ci_low", "success_ci_high", "success_ci_method",
+             "episodes_per_seed", "successes_total", "episodes_total", "metric_name", "metric_mean_mean"]
     table = table[first + [c for c in table.columns if c not in first]]
     return table.sort_values(["task", "success_rate_mean"], ascending=[True, False]).reset_index(drop=True)
 
@@ -102,7 +99,8 @@ COMPACT = {
     "preset": "preset",
     "overrides": "overrides", "steps": "steps", "seeds": "seeds", "episodes_per_seed": "episodes",
     "success_rate_mean": "success", "success_rate_std": "std", "success_ci_low": "ci low",
-    "success_ci_high": "ci high", "latency_ms_median_mean": "latency ms", "device": "device", "precision": "precision",
+    "success_ci_high": "ci high", "success_ci_method": "interval", "metric_name": "metric",
+    "metric_mean_mean": "metric mean", "latency_ms_median_mean": "latency ms", "device": "device", "precision": "precision",
 }
 
 
