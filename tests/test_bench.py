@@ -47,7 +47,12 @@ def test_bench_runs_every_variant_on_tiny_sizes(tmp_path, monkeypatch, capsys):
     assert table.loc[table.variant == "VITA MLP", "head_latency_x_vita"].iloc[0] == 1.0
     assert (table.latency_threads == 1).all() and (table.precision == "fp32").all()
     assert (table.task == "image 64x64, action 3, state 4").all()  # what the sizes came from
-    assert (table.roofline_ms > 0).all() and (table.roofline_x > 0).all() and (table.head_mib_read > 0).all()
+    assert (table.roofline_ms > 0).all() and (table.head_mib_read > 0).all() and (table.head_ops > 0).all()
+    # tiny heads are dispatch-bound: no roofline ratio, and the note says why
+    bound = table.roofline_x.notna()
+    assert (table.roofline_x[bound] > 0).all() and table.roofline_note[bound].isna().all()
+    assert (table.dispatch_ms[~bound] >= table.roofline_ms[~bound]).all()
+    assert table.roofline_note[~bound].str.startswith("dispatch-bound").all()
     # VITA's flow net is read once per Euler step: more bytes read per chunk than its head holds.
     vita = table[table.variant == "VITA MLP"].iloc[0]
     assert vita.head_mib_read > vita.infer_mem_mib - vita.infer_act_mib
@@ -110,3 +115,55 @@ def test_bench_preset_builds_the_cpu_recipe_at_the_tasks_cpu_camera(tmp_path, ca
     assert table.params_m.iloc[0] * 1e6 < sum(p.numel() for p in paper.parameters()) / 10  # the small recipe
     assert main(["bench", "--task", "CloseBox", "--policies", "vita", "--preset", "nope", "--device", "cpu"]) == 2
     assert "valid presets: paper, cpu" in one_error_line(capsys)
+
+
+class Wide(Plug):
+    """A plugin whose head is three operators reading 16 MiB of weights: bound by its weights, not its calls."""
+
+    name = "wide"
+
+    def __init__(self, config, spec):
+        Policy.__init__(self, config, spec)
+        self.net = nn.Sequential(nn.Linear(spec.state_dim, 2048), nn.Linear(2048, 2048),
+                                 nn.Linear(2048, spec.horizon * spec.action_dim))
+
+
+def test_bench_flags_head_slower_than_whole_and_blanks_a_dispatch_bound_roofline(tmp_path, monkeypatch, capsys):
+    """A plugin row: a head timed slower than its policy is flagged in a column and one warning line;
+    a tiny head's roofline ratio is blank with its reason (not 38595x), a wide head keeps it; without
+    a VITA row the ratios are blank and say why."""
+    entries = {name: PolicyEntry(name, f"tests:{cls.__name__}", "test-plugin", cls) for name, cls in
+               (("plug", Plug), ("wide", Wide))}
+    monkeypatch.setattr(bench, "discover", lambda: entries)
+    monkeypatch.setattr(bench, "load_policy_class", lambda name: entries[name].policy_class)
+    measured = bench.measure_efficiency
+
+    def busy_machine(policy, *args, **kwargs):  # the head's timing of "plug" lands above the whole policy's,
+        eff = measured(policy, *args, **kwargs)  # that of "wide" below (as a quiet machine would time it)
+        factor = 2.0 if policy.name == "plug" else 0.5
+        return dataclasses.replace(eff, head_latency_ms_median=factor * eff.latency_ms_median)
+
+    monkeypatch.setattr(bench, "measure_efficiency", busy_machine)
+    out = tmp_path / "bench.csv"
+    assert main(["bench", "--policies", "plug,wide", "--state-dim", "4", "--action-dim", "3", "--image-size", "8x8",
+                 "--calls", "5", "--train-steps", "1", "--batch-size", "2", "--device", "cpu", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out.splitlines()
+    table = pd.read_csv(out).set_index("variant")
+    assert table.loc["plug", "head_over_whole"] and not table.loc["wide", "head_over_whole"]
+    warnings = [line for line in printed if line.startswith("warning: head latency above")]
+    assert len(warnings) == 1 and "plug fp32" in warnings[0] and "wide" not in warnings[0]
+    assert pd.isna(table.loc["plug", "roofline_x"]) and table.loc["plug", "roofline_note"].startswith("dispatch-bound")
+    assert table.loc["wide", "roofline_x"] > 0 and pd.isna(table.loc["wide", "roofline_note"])
+    assert table.head_latency_x_vita.isna().all()
+    assert (table.ratio_note == "no VITA MLP row at fp32 in this table (add vita to --policies)").all()
+    assert any(line.startswith("roofline_x blank for plug fp32: dispatch-bound") for line in printed)
+
+
+def test_a_plugin_row_is_compared_with_vitas_mlp_head():
+    row = {"precision": "fp32", "compiled": False, "infer_mem_mib": 2.0}
+    table = pd.DataFrame([{**row, "variant": "VITA MLP", "features": "vector", "head_latency_ms": 0.5},
+                          {**row, "variant": "plug", "features": "plugin", "head_latency_ms": 1.5},
+                          {**row, "variant": "plug", "features": "plugin", "head_latency_ms": 1.0, "precision": "bf16"}])
+    ratios = bench.add_ratios(table)
+    assert ratios.head_latency_x_vita.tolist()[:2] == [1.0, 3.0] and pd.isna(ratios.head_latency_x_vita[2])
+    assert ratios.ratio_note.tolist() == ["", "", "no VITA MLP row at bf16 in this table (add vita to --policies)"]

@@ -11,7 +11,8 @@ from vita_bench.errors import UsageError
 LATENCY_SECONDS = 3.0
 """Shown in ``--calls``' help; the same budget as :data:`vita_bench.evaluation.bench.LATENCY_SECONDS`."""
 COLUMNS = ["variant", "preset", "image", "precision", "compiled", "params_m", "cond_params_m", "latency_ms",
-           "head_latency_ms", "head_latency_p90_ms", "infer_mem_mib", "head_mib_read", "roofline_ms", "roofline_x",
+           "head_latency_ms", "head_latency_p90_ms", "head_over_whole", "infer_mem_mib", "head_mib_read", "roofline_ms",
+           "roofline_x",
            "train_mem_mib", "train_step_ms", "head_latency_x_vita", "infer_mem_x_vita"]
 """The printed columns (``--out`` writes every column)."""
 
@@ -64,7 +65,7 @@ def options_from_args(args):
 
 
 def cmd_bench(args) -> int:
-    from vita_bench.evaluation.bench import plot, run_bench
+    from vita_bench.evaluation.bench import plot, run_bench, table_notes
     from vita_bench.fileio import check_writable
     from vita_bench.leaderboard.results import write_table
 
@@ -76,6 +77,8 @@ def cmd_bench(args) -> int:
     print(table[[c for c in COLUMNS if c in table]].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     print(f"device {table.device.iloc[0]}; copy bandwidth {table.bandwidth_gbs.iloc[0]:.1f} GB/s"
           + (", latencies with 1 thread" if table.latency_threads.iloc[0] == 1 else ""))
+    for note in table_notes(table):
+        print(note)
     if args.out:
         write_table(table, args.out)
         print(f"wrote {args.out}")

@@ -13,7 +13,15 @@ weight inputs, so a flow net's weights count once per Euler step; see
 :func:`~vita_bench.evaluation.efficiency.weight_bytes_read`), ``bandwidth_gbs`` the device's
 measured copy bandwidth (:func:`~vita_bench.evaluation.efficiency.copy_bandwidth`),
 ``roofline_ms`` their quotient (the least time a chunk can take if reading the weights once from
-memory is the limit) and ``roofline_x`` the measured head latency over it.
+memory is the limit) and ``roofline_x`` the measured head latency over it. A small head is not
+limited by its weights: ``dispatch_ms`` is its ``head_ops`` operator calls times the cost of one
+tiny operator (:func:`~vita_bench.evaluation.efficiency.operator_seconds`); where that is the
+larger bound, ``roofline_x`` is blank and ``roofline_note`` says so.
+
+Ratios to VITA (``head_latency_x_vita``, ``infer_mem_x_vita``) compare with the VITA row of the
+same kind of features, precision and compilation (a plugin with VITA's MLP head); without one in the
+table they are blank and ``ratio_note`` says why. ``head_over_whole`` flags a head timed slower than
+its whole policy (noise: a busy machine); :func:`table_notes` turns these into one line each.
 
 On the CPU the batch-1 latencies and the bandwidth are measured with one intra-op thread (see
 :mod:`vita_bench.evaluation.efficiency`); training steps use :func:`vita_bench.threads.compute_threads`.
@@ -40,6 +48,7 @@ from vita_bench.evaluation.efficiency import (
     count_parameters,
     device_name,
     measure_efficiency,
+    operator_seconds,
     peak_memory_bytes,
     resident_bytes,
 )
@@ -166,6 +175,12 @@ def measure_inference(variant: Variant, spec: PolicySpec, device: torch.device, 
     eff = measure_efficiency(policy, obs, device, calls, warmup=3, max_seconds=LATENCY_SECONDS)
     bandwidth = copy_bandwidth(device)
     bound_ms = 1e3 * eff.head_bytes_read / bandwidth
+    dispatch_ms = 1e3 * eff.head_ops * operator_seconds(device)
+    roofline_x, roofline_note = eff.head_latency_ms_median / bound_ms, ""
+    if dispatch_ms >= bound_ms:  # the head's operator calls, not its weights, set the pace
+        roofline_x = float("nan")
+        roofline_note = (f"dispatch-bound: {eff.head_ops} operator calls take at least {dispatch_ms:.3f} ms, more "
+                         f"than reading the weights ({bound_ms:.3f} ms)")
     return {"variant": variant.label, "policy": variant.policy, "preset": canonical_preset(preset) or PAPER_PRESET,
             "image": "x".join(map(str, policy.spec.image_shape[1:])), "precision": precision, "compiled": compiled,
             "features": variant.features, "params_m": eff.params_total / 1e6, "head_params_m": eff.params_head / 1e6,
@@ -174,7 +189,9 @@ def measure_inference(variant: Variant, spec: PolicySpec, device: torch.device, 
             "latency_p90_ms": eff.latency_ms_p90, "head_latency_ms": eff.head_latency_ms_median,
             "head_latency_p90_ms": eff.head_latency_ms_p90, "infer_act_mib": eff.infer_activation_bytes / 2**20,
             "infer_mem_mib": eff.peak_infer_mem_bytes / 2**20, "head_mib_read": eff.head_bytes_read / 2**20,
-            "bandwidth_gbs": bandwidth / 1e9, "roofline_ms": bound_ms, "roofline_x": eff.head_latency_ms_median / bound_ms,
+            "bandwidth_gbs": bandwidth / 1e9, "roofline_ms": bound_ms, "head_ops": eff.head_ops,
+            "dispatch_ms": dispatch_ms, "roofline_x": roofline_x, "roofline_note": roofline_note,
+            "head_over_whole": eff.head_latency_ms_median > eff.latency_ms_median,
             "paper_params_m": variant.paper_params_m, "paper_latency_ms": variant.paper_latency_ms,
             "paper_memory_mib": variant.paper_memory_mib}
 
@@ -233,18 +250,47 @@ def selected_variants(policies: tuple[str, ...]) -> list[Variant]:
     return out
 
 
+RATIO_REFERENCES = {"vector": "VITA MLP", "grid": "VITA grid transformer", "tokens": "VITA MLP", "plugin": "VITA MLP"}
+"""The VITA row each kind of features is compared with (a plugin's head: VITA's MLP head)."""
+
+
 def add_ratios(table: pd.DataFrame) -> pd.DataFrame:
-    """Latency and memory relative to VITA with the same kind of features, precision and compilation."""
+    """Latency and memory relative to VITA with the same kind of features, precision and compilation;
+    where the table has no such VITA row the ratios are blank and ``ratio_note`` says why."""
     table = table.copy()
-    for kind, ref_label in (("vector", "VITA MLP"), ("grid", "VITA grid transformer"), ("tokens", "VITA MLP")):
-        for (precision, compiled), same in table.groupby(["precision", "compiled"]):
-            ref = same[same.variant == ref_label]
-            if ref.empty:
-                continue
-            rows = (table.features == kind) & (table.precision == precision) & (table.compiled == compiled)
-            table.loc[rows, "head_latency_x_vita"] = table.loc[rows, "head_latency_ms"] / ref.head_latency_ms.iloc[0]
-            table.loc[rows, "infer_mem_x_vita"] = table.loc[rows, "infer_mem_mib"] / ref.infer_mem_mib.iloc[0]
+    table["head_latency_x_vita"] = float("nan")
+    table["infer_mem_x_vita"] = float("nan")
+    table["ratio_note"] = ""
+    for index, row in table.iterrows():
+        ref_label = RATIO_REFERENCES[row.features]
+        ref = table[(table.variant == ref_label) & (table.precision == row.precision)
+                    & (table.compiled == row.compiled)]
+        if ref.empty:
+            table.loc[index, "ratio_note"] = (f"no {ref_label} row at {row.precision}"
+                                              f"{' compiled' if row.compiled else ''} in this table "
+                                              "(add vita to --policies)")
+            continue
+        table.loc[index, "head_latency_x_vita"] = row.head_latency_ms / ref.head_latency_ms.iloc[0]
+        table.loc[index, "infer_mem_x_vita"] = row.infer_mem_mib / ref.infer_mem_mib.iloc[0]
     return table
+
+
+def table_notes(table: pd.DataFrame) -> list[str]:
+    """One line per kind of blank or doubtful figure in a bench table: a head slower than its whole
+    policy (``head_over_whole``: the machine was busy, a latency is noise), blank ratios and rooflines."""
+    def name(row) -> str:
+        return f"{row.variant} {row.precision}{' compiled' if row.compiled else ''}"
+
+    notes = []
+    slow = table[table.head_over_whole]
+    if not slow.empty:
+        pairs = ", ".join(f"{name(r)} ({r.head_latency_ms:.3f} > {r.latency_ms:.3f} ms)" for r in slow.itertuples())
+        notes.append(f"warning: head latency above the whole policy's for {pairs}: the two timings are noise (a busy "
+                     "machine, or a head too small to time); rerun with fewer processes running (column head_over_whole)")
+    for column, note in (("head_latency_x_vita", "ratio_note"), ("roofline_x", "roofline_note")):
+        for r in table[table[note] != ""].itertuples():
+            notes.append(f"{column} blank for {name(r)}: {getattr(r, note)}")
+    return notes
 
 
 def measure_row(options: BenchOptions, variant: Variant, spec: PolicySpec, device: torch.device, precision: str,

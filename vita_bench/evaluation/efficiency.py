@@ -16,7 +16,9 @@ steps of a flow, were hit hardest: by 10x and more on a busy 2-core machine.
 
 The roofline of a head: :func:`weight_bytes_read` (the weight bytes one chunk reads) over
 :func:`copy_bandwidth` (the device's memory-copy bandwidth) is the least time a chunk can take
-when streaming the weights is the limit, as it is at batch size 1.
+when streaming the weights is the limit, as it is at batch size 1 for a head of the paper's sizes.
+A small head is limited by something else: each of its operators costs at least
+:func:`operator_seconds` to dispatch, whatever it reads.
 """
 
 from __future__ import annotations
@@ -183,15 +185,18 @@ def count_parameters(modules: list[nn.Module] | nn.Module) -> int:
 
 
 class _WeightReads(TorchDispatchMode):
-    """Sums the bytes of weight tensors (or views of them) that each non-view operator takes."""
+    """Sums the bytes of weight tensors (or views of them) that each non-view operator takes, and
+    counts the non-view operators."""
 
     def __init__(self, module: nn.Module):
         super().__init__()
         self.storages = {t.untyped_storage().data_ptr() for t in (*module.parameters(), *module.buffers())}
         self.bytes = 0
+        self.ops = 0
 
     def __torch_dispatch__(self, func, types, args=(), kwargs=None):
         if not func.is_view:
+            self.ops += 1
             seen = set()
             for t in tree_flatten((args, kwargs))[0]:
                 if isinstance(t, torch.Tensor) and t.untyped_storage().data_ptr() in self.storages:
@@ -207,6 +212,12 @@ def weight_bytes_read(fn: Callable[[], object], module: nn.Module) -> int:
     """Bytes of ``module``'s weights that one ``fn()`` call reads: over every operator call, the
     weight tensors it takes (a flow net's weights count once per Euler step). An int8 Linear's
     packed weight and bias count once per call of the layer."""
+    return weight_reads(fn, module)[0]
+
+
+@torch.no_grad()
+def weight_reads(fn: Callable[[], object], module: nn.Module) -> tuple[int, int]:
+    """(:func:`weight_bytes_read`, the operators one ``fn()`` call dispatches, views excluded)."""
     tracker = _WeightReads(module)
     packed = {id(q): sum(t.numel() * t.element_size() for t in _packed_tensors(q)) for q in _quantized_linears(module)}
 
@@ -220,7 +231,17 @@ def weight_bytes_read(fn: Callable[[], object], module: nn.Module) -> int:
     finally:
         for h in handles:
             h.remove()
-    return tracker.bytes
+    return tracker.bytes, tracker.ops
+
+
+@functools.cache
+def operator_seconds(device: torch.device, calls: int = 200) -> float:
+    """Median seconds of one tiny operator call on ``device`` (a 1-element add, synchronized, with
+    the batch-1 latency threads): what every operator of a chunk costs however few bytes it reads.
+    Cached per device."""
+    x = torch.zeros(1, device=device)
+    with latency_threads(device):
+        return measure_latency(lambda: x.add(1), device, warmup=20, calls=calls).median_ms / 1e3
 
 
 COPY_BUFFER_BYTES = 256 * 2**20
@@ -268,6 +289,8 @@ class Efficiency:
     """Weight bytes one head call reads (:func:`weight_bytes_read`), the roofline's numerator."""
     memory_method: str
     latency_threads: int | None
+    head_ops: int = 0
+    """Operators one head call dispatches (views excluded): each costs at least :func:`operator_seconds`."""
 
 
 @torch.no_grad()
@@ -286,7 +309,7 @@ def measure_efficiency(policy, obs: dict[str, torch.Tensor], device: torch.devic
         head_activations = peak_memory_bytes(lambda: policy.predict_from_features(features), device)
         whole_activations = peak_memory_bytes(lambda: policy.predict_chunk(obs), device)
         encoder = policy.encoder_modules()
-        head_reads = weight_bytes_read(lambda: policy.predict_from_features(features), policy)
+        head_reads, head_ops = weight_reads(lambda: policy.predict_from_features(features), policy)
     except PluginError:
         raise
     except Exception as exc:  # a plugin can fail in any way while it is timed
@@ -309,4 +332,5 @@ def measure_efficiency(policy, obs: dict[str, torch.Tensor], device: torch.devic
         head_bytes_read=head_reads,
         memory_method=MEMORY_METHOD[device.type],
         latency_threads=threads,
+        head_ops=head_ops,
     )
