@@ -56,6 +56,16 @@ def _summarize(group: pd.DataFrame) -> pd.Series:
     return pd.Series(out)
 
 
+def selected_rows(results: pd.DataFrame, select: str = "last") -> pd.DataFrame:
+    """The rows seeds contribute: each run's newest row per protocol and device, with the success
+    ``select`` names (module docstring) in ``success_rate``, ``successes`` and ``episodes``."""
+    if select not in SELECTIONS:
+        raise UsageError(f"bad selection {select!r}; valid: {', '.join(SELECTIONS)}")
+    frame = results.sort_values("time").drop_duplicates(["run_id", "protocol_id", "device"], keep="last")
+    frame = frame.fillna({c: "" for c in ("preset", "overrides", "demo_store", "metric_name")})
+    return _best_as_success(frame) if select == "best" else frame
+
+
 def _best_as_success(frame: pd.DataFrame) -> pd.DataFrame:
     """Rows whose success fields are their run's best periodic evaluation (one row per run)."""
     rate = pd.to_numeric(frame["best_success_rate"], errors="coerce")
@@ -73,12 +83,7 @@ def leaderboard(results: pd.DataFrame, select: str = "last", time_to: float | No
     adds the mean training minutes (``clock``: cpu or wall) to the first periodic evaluation at that
     rate, over the seeds that reached it, and how many did (:mod:`vita_bench.leaderboard.time_to`).
     """
-    if select not in SELECTIONS:
-        raise UsageError(f"bad selection {select!r}; valid: {', '.join(SELECTIONS)}")
-    frame = results.sort_values("time").drop_duplicates(["run_id", "protocol_id", "device"], keep="last")
-    frame = frame.fillna({c: "" for c in ("preset", "overrides", "demo_store", "metric_name")})
-    if select == "best":
-        frame = _best_as_success(frame)
+    frame = selected_rows(results, select)
     if time_to is not None:
         frame = frame.assign(**{column_name(time_to, clock): run_minutes(frame["checkpoint"], time_to, clock)})
     rows = [(*key, _summarize(group)) for key, group in frame.groupby(GROUP, sort=False, dropna=False)]
