@@ -48,11 +48,10 @@ def test_bench_runs_every_variant_on_tiny_sizes(tmp_path, monkeypatch, capsys):
     assert (table.latency_threads == 1).all() and (table.precision == "fp32").all()
     assert (table.task == "image 64x64, action 3, state 4").all()  # what the sizes came from
     assert (table.roofline_ms > 0).all() and (table.head_mib_read > 0).all() and (table.head_ops > 0).all()
-    # tiny heads are dispatch-bound: no roofline ratio, and the note says why
+    # tiny heads fit in the cache or are dispatch-bound: no roofline ratio, and the note says why
     bound = table.roofline_x.notna()
     assert (table.roofline_x[bound] > 0).all() and table.roofline_note[bound].isna().all()
-    assert (table.dispatch_ms[~bound] >= table.roofline_ms[~bound]).all()
-    assert table.roofline_note[~bound].str.startswith("dispatch-bound").all()
+    assert table.roofline_note[~bound].str.match("cache-resident|dispatch-bound").all()
     # VITA's flow net is read once per Euler step: more bytes read per chunk than its head holds.
     vita = table[table.variant == "VITA MLP"].iloc[0]
     assert vita.head_mib_read > vita.infer_mem_mib - vita.infer_act_mib
@@ -130,8 +129,9 @@ class Wide(Plug):
 
 def test_bench_flags_head_slower_than_whole_and_blanks_a_dispatch_bound_roofline(tmp_path, monkeypatch, capsys):
     """A plugin row: a head timed slower than its policy is flagged in a column and one warning line;
-    a tiny head's roofline ratio is blank with its reason (not 38595x), a wide head keeps it; without
-    a VITA row the ratios are blank and say why."""
+    a tiny head's roofline ratio is blank with its reason (cache-resident weights, or dispatch-bound
+    where the cache size is unknown; not 38595x), a wide head keeps it; without a VITA row the
+    ratios are blank and say why."""
     entries = {name: PolicyEntry(name, f"tests:{cls.__name__}", "test-plugin", cls) for name, cls in
                (("plug", Plug), ("wide", Wide))}
     monkeypatch.setattr(bench, "discover", lambda: entries)
@@ -144,6 +144,8 @@ def test_bench_flags_head_slower_than_whole_and_blanks_a_dispatch_bound_roofline
         return dataclasses.replace(eff, head_latency_ms_median=factor * eff.latency_ms_median)
 
     monkeypatch.setattr(bench, "measure_efficiency", busy_machine)
+    monkeypatch.setattr(bench, "last_level_cache_bytes", lambda device: 2**20)  # "wide" does not fit, "plug" does
+    monkeypatch.setattr(bench, "operator_seconds", lambda device: 1e-6)  # a quiet machine's operator call
     out = tmp_path / "bench.csv"
     assert main(["bench", "--policies", "plug,wide", "--state-dim", "4", "--action-dim", "3", "--image-size", "8x8",
                  "--calls", "5", "--train-steps", "1", "--batch-size", "2", "--device", "cpu", "--out", str(out)]) == 0
@@ -152,11 +154,16 @@ def test_bench_flags_head_slower_than_whole_and_blanks_a_dispatch_bound_roofline
     assert table.loc["plug", "head_over_whole"] and not table.loc["wide", "head_over_whole"]
     warnings = [line for line in printed if line.startswith("warning: head latency above")]
     assert len(warnings) == 1 and "plug fp32" in warnings[0] and "wide" not in warnings[0]
-    assert pd.isna(table.loc["plug", "roofline_x"]) and table.loc["plug", "roofline_note"].startswith("dispatch-bound")
+    assert pd.isna(table.loc["plug", "roofline_x"]) and table.loc["plug", "roofline_note"].startswith("cache-resident")
     assert table.loc["wide", "roofline_x"] > 0 and pd.isna(table.loc["wide", "roofline_note"])
     assert table.head_latency_x_vita.isna().all()
     assert (table.ratio_note == "no VITA MLP row at fp32 in this table (add vita to --policies)").all()
-    assert any(line.startswith("roofline_x blank for plug fp32: dispatch-bound") for line in printed)
+    assert any(line.startswith("roofline_x blank for plug fp32: cache-resident") for line in printed)
+    monkeypatch.setattr(bench, "last_level_cache_bytes", lambda device: None)  # unknown cache: the dispatch rule,
+    monkeypatch.setattr(bench, "operator_seconds", lambda device: 1e-3)  # with operator calls slower than the weights
+    assert main(["bench", "--policies", "plug", "--state-dim", "4", "--action-dim", "3", "--image-size", "8x8",
+                 "--calls", "5", "--train-steps", "1", "--batch-size", "2", "--device", "cpu", "--out", str(out)]) == 0
+    assert pd.read_csv(out).roofline_note[0].startswith("dispatch-bound")
 
 
 def test_a_plugin_row_is_compared_with_vitas_mlp_head():

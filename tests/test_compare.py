@@ -61,7 +61,7 @@ def test_compare_two_rows_by_run_id(store, capsys):
     assert main(["compare", "aaaa0001", "bbbb", "--results", str(store)]) == 0
     out = capsys.readouterr().out
     assert "45/50 = 90.0%" in out and "10/50 = 20.0%" in out and "difference A - B: +70.0 points" in out
-    p = float(re.search(r"episodes: p = (\S+) \(Barnard's exact test", out).group(1))
+    p = float(re.search(r"episodes: p = (\S+), Barnard's exact test", out).group(1))
     assert p < 1e-6
     assert "seeds: no test across seeds" in out
     assert "these episodes already do" in out
@@ -71,7 +71,7 @@ def test_compare_two_configurations_over_their_seeds(store, capsys):
     assert main(["compare", "PushT/act", "cfd0", "--results", str(store)]) == 0
     out = capsys.readouterr().out
     assert "3/30 = 10.0%" in out and "0/30 = 0.0%" in out
-    assert "seeds: p = 0.1 (exact permutation test of the seed means, 3 vs 3 seeds" in out
+    assert "seeds: p = 0.1, exact permutation test of the seed means, 3 vs 3 seeds" in out
     needed = episodes_to_separate(0.1, 0.0)
     assert f"about {needed} episodes per side" in out and f"{needed - 30} more on A" in out
 

@@ -198,7 +198,7 @@ def leaderboard_figure(table: pd.DataFrame) -> Figure:
         for k, (_, row) in enumerate(rows.iterrows()):
             ax.text(max(high[k], mean[k]) + 0.02, k, _bar_text(row), va="center", fontsize="x-small")
         ax.set_yticks(y, [_config_label(r, with_device) for _, r in rows.iterrows()], fontsize="small")
-        ax.set_xlim(0, 1 + TEXT_MARGIN)
+        ax.set_xlim(-0.02, 1 + TEXT_MARGIN)  # a marker at 0 is drawn whole
         ax.set_xticks(np.linspace(0, 1, 6))
         ax.set_title(f"{task}: success (95% interval)", fontsize="medium", loc="left")
         ax.grid(axis="x", alpha=0.3)

@@ -62,8 +62,8 @@ def seeds_test(rates_a: list[float], rates_b: list[float]) -> Significance | Non
                                     vectorized=True)
     smallest = min(1.0, 2 / relabellings)
     return Significance(float(result.pvalue),
-                      f"exact permutation test of the seed means, {len(rates_a)} vs {len(rates_b)} seeds "
-                      f"({relabellings} relabellings: no p below {smallest:.3g})")
+                      f"exact permutation test of the seed means, {len(rates_a)} vs {len(rates_b)} seeds, "
+                      f"{relabellings} relabellings: no p below {smallest:.3g}")
 
 
 def episodes_to_separate(rate_a: float, rate_b: float, alpha: float = ALPHA, power: float = POWER) -> int | None:

@@ -22,14 +22,14 @@ def report(result) -> list[str]:
     lines = []
     for name, side in (("A", result.a), ("B", result.b)):
         low, high = side.interval
-        lines.append(f"{name}  {side.selector}: {side.describe()}: {side.successes}/{side.episodes} = "
-                     f"{_percent(side.rate)} (95% interval {_percent(low)}-{_percent(high)}), select {result.select}")
+        lines.append(f"{name}  {side.selector} ({side.describe()}): {side.successes}/{side.episodes} = "
+                     f"{_percent(side.rate)}, 95% interval {_percent(low)}-{_percent(high)}, select {result.select}")
     lines.append(f"difference A - B: {100 * result.difference:+.1f} points")
-    lines.append(f"episodes: p = {result.episodes.p_value:.3g} ({result.episodes.method})")
+    lines.append(f"episodes: p = {result.episodes.p_value:.3g}, {result.episodes.method}")
     if result.seeds is None:
         lines.append("seeds: no test across seeds (it needs two or more seeds on each side)")
     else:
-        lines.append(f"seeds: p = {result.seeds.p_value:.3g} ({result.seeds.method})")
+        lines.append(f"seeds: p = {result.seeds.p_value:.3g}, {result.seeds.method}")
     needed = result.needed_per_side
     target = f"at alpha {ALPHA:g} with power {POWER:g}"
     if needed is None:

@@ -14,9 +14,11 @@ weight inputs, so a flow net's weights count once per Euler step; see
 measured copy bandwidth (:func:`~vita_bench.evaluation.efficiency.copy_bandwidth`),
 ``roofline_ms`` their quotient (the least time a chunk can take if reading the weights once from
 memory is the limit) and ``roofline_x`` the measured head latency over it. A small head is not
-limited by its weights: ``dispatch_ms`` is its ``head_ops`` operator calls times the cost of one
-tiny operator (:func:`~vita_bench.evaluation.efficiency.operator_seconds`); where that is the
-larger bound, ``roofline_x`` is blank and ``roofline_note`` says so.
+limited by streaming its weights from memory: where they fit in the last-level cache
+(:func:`~vita_bench.evaluation.efficiency.last_level_cache_bytes`), or where ``dispatch_ms`` (its
+``head_ops`` operator calls times the cost of one tiny operator,
+:func:`~vita_bench.evaluation.efficiency.operator_seconds`) is the larger bound, ``roofline_x`` is
+blank and ``roofline_note`` says which.
 
 Ratios to VITA (``head_latency_x_vita``, ``infer_mem_x_vita``) compare with the VITA row of the
 same kind of features, precision and compilation (a plugin with VITA's MLP head); without one in the
@@ -47,6 +49,7 @@ from vita_bench.evaluation.efficiency import (
     copy_bandwidth,
     count_parameters,
     device_name,
+    last_level_cache_bytes,
     measure_efficiency,
     operator_seconds,
     peak_memory_bytes,
@@ -176,11 +179,16 @@ def measure_inference(variant: Variant, spec: PolicySpec, device: torch.device, 
     bandwidth = copy_bandwidth(device)
     bound_ms = 1e3 * eff.head_bytes_read / bandwidth
     dispatch_ms = 1e3 * eff.head_ops * operator_seconds(device)
+    cache = last_level_cache_bytes(device)
     roofline_x, roofline_note = eff.head_latency_ms_median / bound_ms, ""
-    if dispatch_ms >= bound_ms:  # the head's operator calls, not its weights, set the pace
-        roofline_x = float("nan")
+    if cache is not None and eff.head_weight_bytes <= cache:  # read from cache, not memory: no memory bound
+        roofline_note = (f"cache-resident: the head's {eff.head_weight_bytes / 2**20:.2f} MiB of weights fit in the "
+                         f"{cache / 2**20:.0f} MiB last-level cache, so memory bandwidth does not bound it")
+    elif dispatch_ms >= bound_ms:  # the head's operator calls, not its weights, set the pace
         roofline_note = (f"dispatch-bound: {eff.head_ops} operator calls take at least {dispatch_ms:.3f} ms, more "
                          f"than reading the weights ({bound_ms:.3f} ms)")
+    if roofline_note:
+        roofline_x = float("nan")
     return {"variant": variant.label, "policy": variant.policy, "preset": canonical_preset(preset) or PAPER_PRESET,
             "image": "x".join(map(str, policy.spec.image_shape[1:])), "precision": precision, "compiled": compiled,
             "features": variant.features, "params_m": eff.params_total / 1e6, "head_params_m": eff.params_head / 1e6,

@@ -17,7 +17,8 @@ steps of a flow, were hit hardest: by 10x and more on a busy 2-core machine.
 The roofline of a head: :func:`weight_bytes_read` (the weight bytes one chunk reads) over
 :func:`copy_bandwidth` (the device's memory-copy bandwidth) is the least time a chunk can take
 when streaming the weights is the limit, as it is at batch size 1 for a head of the paper's sizes.
-A small head is limited by something else: each of its operators costs at least
+A small head is limited by something else: weights that fit in the last-level cache
+(:func:`last_level_cache_bytes`) are not streamed from memory, and each operator costs at least
 :func:`operator_seconds` to dispatch, whatever it reads.
 """
 
@@ -232,6 +233,30 @@ def weight_reads(fn: Callable[[], object], module: nn.Module) -> tuple[int, int]
         for h in handles:
             h.remove()
     return tracker.bytes, tracker.ops
+
+
+CPU_CACHES = "/sys/devices/system/cpu/cpu0/cache"
+"""Where Linux describes the CPU's caches (``index*/level`` and ``index*/size``, e.g. ``32768K``)."""
+
+
+@functools.cache
+def last_level_cache_bytes(device: torch.device) -> int | None:
+    """Bytes of the device's last-level cache: the GPU's L2 on CUDA; on the CPU the highest cache
+    level Linux reports for CPU 0 (the slice it shares with its neighbours); ``None`` if unknown."""
+    from pathlib import Path
+
+    if device.type == "cuda":
+        return getattr(torch.cuda.get_device_properties(device), "L2_cache_size", None) or None
+    sizes = {}
+    for index in Path(CPU_CACHES).glob("index*"):
+        try:
+            level, size = int((index / "level").read_text()), (index / "size").read_text().strip()
+        except (OSError, ValueError):
+            continue
+        units = {"K": 2**10, "M": 2**20, "G": 2**30}
+        if size[:-1].isdigit() and size[-1] in units:
+            sizes[level] = max(sizes.get(level, 0), int(size[:-1]) * units[size[-1]])
+    return sizes[max(sizes)] if sizes else None
 
 
 @functools.cache

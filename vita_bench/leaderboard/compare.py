@@ -66,11 +66,14 @@ class Side:
         return seeds_wilson_interval([int(s) for s in self.rows["successes"]], [int(n) for n in self.rows["episodes"]])
 
     def describe(self) -> str:
+        """What the rows are: the configuration (its task and policy unless the selector named them) and seeds."""
         first = self.rows.iloc[0]
         seeds = " ".join(str(s) for s in sorted(self.rows["seed"]))
-        what = ", ".join(str(first[c]) for c in ("obs_mode", "preset") if str(first[c]))
-        return (f"{first['task']}/{first['policy']} ({what}, {first['steps']} steps; config {first['config_id'][:8]}, "
-                f"seed{'s' if len(self.rows) > 1 else ''} {seeds})")
+        what = [str(first[c]) for c in ("obs_mode", "preset") if str(first[c])]
+        if "/" not in self.selector:
+            what.insert(0, f"{first['task']}/{first['policy']}")
+        return (f"{', '.join(what)}, {first['steps']} steps; config {first['config_id'][:8]}, "
+                f"seed{'s' if len(self.rows) > 1 else ''} {seeds}")
 
 
 @dataclass(frozen=True)
