@@ -7,6 +7,11 @@ evaluated more than once under the same protocol counts with its newest row.
 Which success a row shows is ``select``: ``last`` (the suite's: the evaluated checkpoint's episodes)
 or ``best`` (the paper's: each seed's best periodic evaluation during training, from the row's
 ``best_success_*`` fields; runs trained without periodic evaluation have none and are left out).
+
+The 95% interval of a row accounts for the episodes, not only the seed means: the Wilson interval
+of the seeds' pooled episodes, their count reduced by the seeds' spread (``success_ci_method``
+``wilson-seeds``; ``wilson`` for one seed). With two or three seeds a bootstrap over seed means is
+[0, 0] whenever the seeds agree, 0/30 episodes included.
 """
 
 from __future__ import annotations
