@@ -7,46 +7,47 @@ evaluated more than once under the same protocol counts with its newest row.
 Which success a row shows is ``select``: ``last`` (the suite's: the evaluated checkpoint's episodes)
 or ``best`` (the paper's: each seed's best periodic evaluation during training, from the row's
 ``best_success_*`` fields; runs trained without periodic evaluation have none and are left out).
+
+The 95% interval of a row accounts for the episodes, not only the seed means: the Wilson interval
+of the seeds' pooled episodes, their count reduced by the seeds' spread (``success_ci_method``
+``wilson-seeds``; ``wilson`` for one seed). With two or three seeds a bootstrap over seed means is
+[0, 0] whenever the seeds agree, 0/30 episodes included.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from vita_bench.errors import UsageError
 from vita_bench.leaderboard.schema import PROTOCOL_COLUMNS, RUN_COLUMNS
 from vita_bench.leaderboard.time_to import column_name, run_minutes
-from vita_bench.stats import wilson_interval
+from vita_bench.stats import SEEDS_INTERVAL, seeds_wilson_interval
 
 GROUP = ["config_id", "protocol_id", "device"]
 MEAN_STD = ["success_rate", "best_success_rate", "metric_mean", "latency_ms_median", "head_latency_ms_median",
             "peak_infer_mem_bytes"]
-BOOTSTRAP_RESAMPLES = 10_000
 SELECTIONS = ("last", "best")
 TIME_TO_PREFIXES = ("cpu_min_to_", "wall_min_to_")
 
 
-def seed_interval(rates: np.ndarray, successes: int, episodes: int) -> tuple[float, float]:
-    """95% interval of the mean success rate: percentile bootstrap over seeds, or for a single seed
-    the Wilson interval of its episodes."""
-    if len(rates) == 1:
-        return wilson_interval(successes, episodes)
-    if np.ptp(rates) == 0:  # every resample has the same mean
-        return float(rates[0]), float(rates[0])
-    res = stats.bootstrap((rates,), np.mean, confidence_level=0.95, n_resamples=BOOTSTRAP_RESAMPLES,
-                          method="percentile", random_state=0)
-    return float(res.confidence_interval.low), float(res.confidence_interval.high)
+def seed_interval(successes: list[int], episodes: list[int]) -> tuple[float, float, str]:
+    """95% interval of the mean success rate and its method's name: ``wilson`` (one seed's episodes)
+    or ``wilson-seeds`` (every seed's episodes pooled, the count reduced by the seeds' spread:
+    :func:`vita_bench.stats.seeds_wilson_interval`)."""
+    low, high = seeds_wilson_interval(successes, episodes)
+    return low, high, "wilson" if len(successes) == 1 else SEEDS_INTERVAL
 
 
 def _summarize(group: pd.DataFrame) -> pd.Series:
-    rates = group["success_rate"].to_numpy(dtype=float)
-    low, high = seed_interval(rates, int(group["successes"].sum()), int(group["episodes"].sum()))
+    successes = [int(s) for s in group["successes"]]
+    episodes = [int(n) for n in group["episodes"]]
+    low, high, method = seed_interval(successes, episodes)
     first = group.iloc[0]
     out = {c: first[c] for c in RUN_COLUMNS + PROTOCOL_COLUMNS + ["metric_name"]}
     out.update(seeds=len(group), seed_list=" ".join(str(s) for s in sorted(group["seed"])),
-               success_ci_low=low, success_ci_high=high)
+               success_ci_low=low, success_ci_high=high, success_ci_method=method,
+               successes_total=sum(successes), episodes_total=sum(episodes))
     for col in MEAN_STD:
         values = pd.to_numeric(group[col], errors="coerce")
         out[f"{col}_mean"] = values.mean()
@@ -58,6 +59,16 @@ def _summarize(group: pd.DataFrame) -> pd.Series:
         out[f"{col}_mean"] = minutes.mean() if len(minutes) else np.nan
         out[f"{col}_seeds"] = f"{len(minutes)}/{len(group)}"
     return pd.Series(out)
+
+
+def selected_rows(results: pd.DataFrame, select: str = "last") -> pd.DataFrame:
+    """The rows seeds contribute: each run's newest row per protocol and device, with the success
+    ``select`` names (module docstring) in ``success_rate``, ``successes`` and ``episodes``."""
+    if select not in SELECTIONS:
+        raise UsageError(f"bad selection {select!r}; valid: {', '.join(SELECTIONS)}")
+    frame = results.sort_values("time").drop_duplicates(["run_id", "protocol_id", "device"], keep="last")
+    frame = frame.fillna({c: "" for c in ("preset", "overrides", "demo_store", "metric_name")})
+    return _best_as_success(frame) if select == "best" else frame
 
 
 def _best_as_success(frame: pd.DataFrame) -> pd.DataFrame:
@@ -77,12 +88,7 @@ def leaderboard(results: pd.DataFrame, select: str = "last", time_to: float | No
     adds the mean training minutes (``clock``: cpu or wall) to the first periodic evaluation at that
     rate, over the seeds that reached it, and how many did (:mod:`vita_bench.leaderboard.time_to`).
     """
-    if select not in SELECTIONS:
-        raise UsageError(f"bad selection {select!r}; valid: {', '.join(SELECTIONS)}")
-    frame = results.sort_values("time").drop_duplicates(["run_id", "protocol_id", "device"], keep="last")
-    frame = frame.fillna({c: "" for c in ("preset", "overrides", "demo_store", "metric_name")})
-    if select == "best":
-        frame = _best_as_success(frame)
+    frame = selected_rows(results, select)
     if time_to is not None:
         frame = frame.assign(**{column_name(time_to, clock): run_minutes(frame["checkpoint"], time_to, clock)})
     rows = [(*key, _summarize(group)) for key, group in frame.groupby(GROUP, sort=False, dropna=False)]
@@ -92,7 +98,8 @@ def leaderboard(results: pd.DataFrame, select: str = "last", time_to: float | No
     table = table.rename(columns={"episodes": "episodes_per_seed"})
     table["select"] = select
     first = ["task", "policy", "variant", "obs_mode", "preset", "overrides", "steps", "seeds", "select",
-             "success_rate_mean", "success_rate_std", "success_ci_low", "success_ci_high", "episodes_per_seed"]
+             "success_rate_mean", "success_rate_std", "success_ci_low", "success_ci_high", "success_ci_method",
+             "episodes_per_seed", "successes_total", "episodes_total", "metric_name", "metric_mean_mean"]
     table = table[first + [c for c in table.columns if c not in first]]
     return table.sort_values(["task", "success_rate_mean"], ascending=[True, False]).reset_index(drop=True)
 
@@ -102,7 +109,8 @@ COMPACT = {
     "preset": "preset",
     "overrides": "overrides", "steps": "steps", "seeds": "seeds", "episodes_per_seed": "episodes",
     "success_rate_mean": "success", "success_rate_std": "std", "success_ci_low": "ci low",
-    "success_ci_high": "ci high", "latency_ms_median_mean": "latency ms", "device": "device", "precision": "precision",
+    "success_ci_high": "ci high", "success_ci_method": "interval", "metric_name": "metric",
+    "metric_mean_mean": "metric mean", "latency_ms_median_mean": "latency ms", "device": "device", "precision": "precision",
 }
 
 
