@@ -6,7 +6,7 @@ import argparse
 import os
 import sys
 
-from vita_bench.cli import bench, catalog, datasets, demos, evaluate, results, rl, sweep, train
+from vita_bench.cli import bench, catalog, datasets, demos, evaluate, results, rl, store, sweep, train
 from vita_bench.cli.options import Parser
 from vita_bench.errors import PluginError, UsageError
 from vita_bench.version import __version__
@@ -27,7 +27,7 @@ typical use:
 
 
 REGISTRARS = (catalog.register, demos.register, train.register, evaluate.register, bench.register, rl.register,
-              results.register, datasets.register, sweep.register)
+              results.register, store.register, datasets.register, sweep.register)
 """The commands in the order the help lists them; each module adds its commands' parsers."""
 
 

@@ -2,7 +2,9 @@
 
 Appending holds an exclusive lock beside the store (several evaluations may append at once) and
 rewrites each file atomically: the existing bytes unchanged, one new line at the end. A file
-that is not a results store of this schema is refused and never rewritten.
+that is not a results store of this schema is refused and never rewritten; so is a store with a
+line that is not a whole row (cut by a crash or a full disk, or garbage): every reader and writer
+names the line (:mod:`vita_bench.leaderboard.integrity`), and :func:`repair` keeps the whole rows.
 """
 
 from __future__ import annotations
@@ -10,13 +12,23 @@ from __future__ import annotations
 import csv
 import io
 from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import datetime, timezone
 from pathlib import Path
 
 import pandas as pd
 
 from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write, check_writable, locked, remove_stale_temps
-from vita_bench.leaderboard.schema import EPISODE_COLUMNS, RESULT_COLUMNS, EpisodeRow, ResultRow
+from vita_bench.leaderboard.integrity import check_body, scan
+from vita_bench.leaderboard.schema import (
+    EPISODE_COLUMNS,
+    EPISODE_KINDS,
+    RESULT_COLUMNS,
+    RESULT_KINDS,
+    EpisodeRow,
+    ResultRow,
+)
 
 TEXT_COLUMNS = ("row_id", "run_id", "config_id", "protocol_id", "checkpoint_sha256", "demo_store", "overrides")
 """Read as text: a hex id of digits only (``0123456789``) or with one ``e`` (``12e4``) is not a number."""
@@ -35,51 +47,66 @@ def _header(path: Path) -> list[str] | None:
     if not path.exists() or path.stat().st_size == 0:
         return None
     try:
-        with path.open(newline="") as f:
-            return next(csv.reader(f), None)
+        with path.open("rb") as f:  # the first line only: a bad byte further down is named by its line
+            first = f.readline()
+        return next(csv.reader([first.decode("utf-8")]), None)
     except (UnicodeDecodeError, csv.Error, OSError) as exc:
         raise UsageError(f"results store {path} is unreadable ({type(exc).__name__}); it was left untouched") from exc
 
 
-def _check_schema(path: Path, columns: Sequence[str]) -> None:
-    """Refuse a file that exists and is not a store of ``columns``."""
+def _check_schema(path: Path, columns: Sequence[str], kinds: dict, store: Path | None = None) -> None:
+    """Refuse a file that exists and is not a store of ``columns`` holding whole rows only
+    (``store``: the results store it belongs to, named in the repair hint)."""
     header = _header(path)
-    if header is not None and header != list(columns):
+    if header is None:
+        return
+    if header != list(columns):
         missing = [c for c in columns if c not in header]
         what = f"lacks the columns {', '.join(missing[:4])}{' ...' if len(missing) > 4 else ''}" if missing \
             else "has other columns"
         raise UsageError(f"{path} is not a vita-bench results store of this version ({what}); it was left "
                          "untouched: give another --results file")
+    check_body(path, columns, kinds, store or path)
 
 
-def check_store(path: str | Path, columns: Sequence[str] = RESULT_COLUMNS) -> Path:
-    """Refuse, before any work, a path that is not (and cannot become) a store of ``columns``."""
+def _check_pair(path: Path) -> None:
+    """Both files of the store ``path``: the results and their episodes."""
+    _check_schema(path, RESULT_COLUMNS, RESULT_KINDS)
+    _check_schema(episodes_path(path), EPISODE_COLUMNS, EPISODE_KINDS, path)
+
+
+def check_store(path: str | Path) -> Path:
+    """Refuse, before any work, a path that is not (and cannot become) a results store."""
     path = Path(path)
-    _check_schema(path, columns)
+    _check_pair(path)
     return check_writable(path)
 
 
 def _append_lines(path: Path, columns: Sequence[str], rows: Sequence[dict]) -> None:
-    _check_schema(path, columns)  # atomic_write reports an unwritable path itself
-    old = path.read_bytes() if path.exists() else b""
+    old = path.read_bytes() if path.exists() else b""  # checked whole by the caller, under the lock
     text = io.StringIO()
     writer = csv.DictWriter(text, fieldnames=list(columns), lineterminator="\n")
     if not old:
         writer.writeheader()
-    elif not old.endswith(b"\n"):
-        text.write("\n")
     writer.writerows({k: "" if v is None else v for k, v in row.items()} for row in rows)
     atomic_write(path, lambda tmp: tmp.write_bytes(old + text.getvalue().encode()))
 
 
 def append_result(path: str | Path, row: ResultRow, episodes: Sequence[EpisodeRow] = ()) -> Path:
     """Append one evaluation (and its episodes) under the store's lock."""
-    return append_rows(path, [row.to_dict()], [e.__dict__ for e in episodes])
+    append_rows(path, [row.to_dict()], [e.__dict__ for e in episodes])
+    return Path(path)
 
 
-def append_rows(path: str | Path, rows: Sequence[dict], episodes: Sequence[dict] = ()) -> Path:
+def append_rows(path: str | Path, rows: Sequence[dict], episodes: Sequence[dict] = (),
+                unless_recorded: bool = False) -> bool:
     """Append result rows (and episode rows) given as column -> value mappings, e.g. the CSV text
-    of another store's rows (a sweep job's); every row must have exactly this schema's columns."""
+    of another store's rows (a sweep job's); every row must have exactly this schema's columns.
+
+    With ``unless_recorded``, nothing is appended when the store already holds a row of one of
+    the rows' (run_id, protocol_id), decided under the lock (two sweeps sharing a cell). Returns
+    whether the rows were appended.
+    """
     path = Path(path)
     for what, columns, items in (("result", RESULT_COLUMNS, rows), ("episode", EPISODE_COLUMNS, episodes)):
         for item in items:
@@ -88,10 +115,15 @@ def append_rows(path: str | Path, rows: Sequence[dict], episodes: Sequence[dict]
     with locked(path):
         for target in (path, episodes_path(path)):  # every writer holds the lock: any temp file is a dead one's
             remove_stale_temps(target, older_than=float("inf"))
+        _check_pair(path)  # under the lock: nothing is appended after a cut or garbage line
+        if unless_recorded and path.exists():
+            keys = {(str(row["run_id"]), str(row["protocol_id"])) for row in rows}
+            if keys & done_keys(path):
+                return False
         if episodes:
             _append_lines(episodes_path(path), EPISODE_COLUMNS, episodes)
         _append_lines(path, RESULT_COLUMNS, rows)
-    return path
+    return True
 
 
 def done_keys(path: str | Path) -> set[tuple[str, str]]:
@@ -100,11 +132,21 @@ def done_keys(path: str | Path) -> set[tuple[str, str]]:
     return set(zip(frame["run_id"].astype(str), frame["protocol_id"].astype(str)))
 
 
+def row_of(path: str | Path, key: tuple[str, str]) -> str:
+    """The newest row id of the run and protocol ``key`` in the store, or ``""``."""
+    path = Path(path)
+    if not path.exists():
+        return ""
+    frame = read_results(path)
+    mine = frame[(frame["run_id"].astype(str) == key[0]) & (frame["protocol_id"].astype(str) == key[1])]
+    return str(mine["row_id"].iloc[-1]) if len(mine) else ""
+
+
 def read_results(path: str | Path) -> pd.DataFrame:
     path = Path(path)
     if not path.exists():
         raise UsageError(f"results store {path} does not exist; run `vita-bench eval` first")
-    _check_schema(path, RESULT_COLUMNS)  # reading needs no write access
+    _check_schema(path, RESULT_COLUMNS, RESULT_KINDS)  # reading needs no write access
     try:
         return pd.read_csv(path, dtype=dict.fromkeys(TEXT_COLUMNS, str))
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
@@ -122,3 +164,52 @@ def write_table(frame: pd.DataFrame, path: str | Path, fmt: str = "csv") -> Path
         raise UsageError(f"unknown table format {fmt!r}; valid: {', '.join(render)}")
     text = render[fmt]()
     return atomic_write(path, lambda tmp: tmp.write_text(text))
+
+
+@dataclass
+class Repair:
+    kept: int
+    """Whole rows kept, over both files."""
+    moved: int
+    """Records moved out (cut or garbage lines), over both files."""
+    side_files: list[Path]
+
+
+def _side_file(path: Path) -> Path:
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    candidate, k = path.with_name(f"{path.name}.rejected-{stamp}"), 1
+    while candidate.exists():
+        candidate, k = path.with_name(f"{path.name}.rejected-{stamp}-{k}"), k + 1
+    return candidate
+
+
+def repair(path: str | Path) -> Repair:
+    """Keep the whole rows of the store ``path`` (and of its episode file): each file with a cut or
+    garbage line is rewritten atomically with its header and whole rows, and the other lines'
+    bytes go, unchanged, to ``<file>.rejected-<UTC time>`` beside it (written first). A file that is
+    not a results store is refused untouched, as by every other command."""
+    path = Path(path)
+    if not path.exists():
+        raise UsageError(f"results store {path} does not exist")
+    files = ((path, RESULT_COLUMNS, RESULT_KINDS), (episodes_path(path), EPISODE_COLUMNS, EPISODE_KINDS))
+    for target, columns, _ in files:  # a foreign file is refused before a lock file is put beside it
+        header = _header(target)
+        if header is not None and header != list(columns):
+            _check_schema(target, columns, {})  # the one "not a results store" line
+    report = Repair(0, 0, [])
+    with locked(path):
+        for target, columns, kinds in files:
+            if _header(target) is None:
+                continue
+            found = scan(target.read_bytes(), columns, kinds)
+            report.kept += len(found.whole)
+            if not found.bad:
+                continue
+            side = _side_file(target)
+            rejected = b"".join(bad.text for bad in found.bad)
+            atomic_write(side, lambda tmp, data=rejected: tmp.write_bytes(data))
+            body = (",".join(columns) + "\n").encode() + b"".join(found.whole)
+            atomic_write(target, lambda tmp, data=body: tmp.write_bytes(data))
+            report.moved += len(found.bad)
+            report.side_files.append(side)
+    return report

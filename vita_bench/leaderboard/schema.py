@@ -110,8 +110,33 @@ class EpisodeRow:
     metric: float | None
 
 
+@dataclass(frozen=True)
+class Kind:
+    """What a column's CSV text may be: ``type`` (``str``, ``int``, ``float``, ``bool``), empty when
+    ``optional`` (a ``None``), and for text, non-empty when ``required``."""
+
+    type: str
+    optional: bool
+    required: bool = False
+
+
+REQUIRED_TEXT = ("row_id", "time", "run_id", "config_id", "task", "policy", "obs_mode", "protocol_id")
+"""Text columns every row fills (an RL run's row leaves ``preset`` and ``demo_store`` empty, but not these)."""
+
+
+def column_kinds(row_class: type) -> dict[str, Kind]:
+    """Each column of ``row_class`` (a row dataclass) with the kind its annotation names."""
+    kinds = {}
+    for f in dataclasses.fields(row_class):
+        names = [part.strip() for part in str(f.type).split("|")]
+        kinds[f.name] = Kind(names[0], "None" in names, f.name in REQUIRED_TEXT)
+    return kinds
+
+
 RESULT_COLUMNS = [f.name for f in dataclasses.fields(ResultRow)]
 EPISODE_COLUMNS = [f.name for f in dataclasses.fields(EpisodeRow)]
+RESULT_KINDS = column_kinds(ResultRow)
+EPISODE_KINDS = column_kinds(EpisodeRow)
 RUN_COLUMNS = ["task", "policy", "variant", "obs_mode", "preset", "overrides", "steps", "batch_size",
                "demo_episodes", "demo_seed", "demo_store", "origin"]
 """The readable fields of ``config_id`` (every RunSpec field but the seed)."""
