@@ -97,7 +97,7 @@ def test_corrupt_results_store_is_never_overwritten(workdir, pusht_store_path, c
     garbage = b'task,policy\n"unterminated\n\x00\xff'
     results.write_bytes(garbage)
     assert main(["eval", *common(pusht_store_path), "--episodes", "1", "--vectorization", "sync"]) == 2
-    assert "results.csv is unreadable" in capsys.readouterr().err
+    assert "results.csv is not a vita-bench results store" in capsys.readouterr().err  # its header is another's
     assert results.read_bytes() == garbage
 
 

@@ -125,11 +125,10 @@ def test_local_ray_sweep_records_skips_and_survives_a_failing_job(local_ray, wor
 
 
 def test_done_keys_read_ids_as_text(tmp_path):
-    from vita_bench.leaderboard.results import done_keys
-    from vita_bench.leaderboard.schema import RESULT_COLUMNS
+    from helpers.results import dummy_row
 
-    row = dict.fromkeys(RESULT_COLUMNS, "")
-    row.update(run_id="0123456789", protocol_id="12e45678")  # digits only; digits around one 'e'
+    from vita_bench.leaderboard.results import append_result, done_keys
+
     path = tmp_path / "results.csv"
-    path.write_text(",".join(RESULT_COLUMNS) + "\n" + ",".join(row.values()) + "\n")
+    append_result(path, dummy_row(0, run_id="0123456789", protocol_id="12e45678"))  # digits only; around one 'e'
     assert done_keys(path) == {("0123456789", "12e45678")}
