@@ -22,6 +22,7 @@ Group attributes hold the task name, the expert's success rate and the normaliza
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -211,6 +212,7 @@ def _read(path: Path, extra_cameras: bool = True) -> tuple[dict[str, np.ndarray]
         try:
             arr = root["meta"]["episode_ends"] if name is None else root["data"][name]
             _check_codecs(arr, where, label)
+            _check_chunks(arr, where, label)
             value = np.asarray(arr[:])
         except UsageError:
             raise
@@ -229,6 +231,20 @@ def _check_codecs(arr, where: str, label: str) -> None:
     if arr.dtype == object or "pickle" in codecs:
         raise UsageError(f"{where} is refused: {label} is stored as {'pickled ' if 'pickle' in codecs else ''}"
                          f"{arr.dtype} chunks, which reading could turn into running code; a store holds numeric arrays")
+
+
+def _check_chunks(arr, where: str, label: str) -> None:
+    """Refuse an array with a chunk file missing: zarr would read the fill value there (zeros) instead."""
+    if arr.nchunks_initialized >= arr.nchunks:
+        return
+    sep = getattr(arr, "_dimension_separator", None) or "."
+    present = set(arr.store.listdir(arr.path)) if sep == "." else set()
+    grid = [range(-(-size // chunk)) for size, chunk in zip(arr.shape, arr.chunks)]
+    names = (sep.join(map(str, index)) for index in itertools.product(*grid))
+    first = next((name for name in names if name not in present), None) if present else None
+    raise UsageError(f"{where} is incomplete: {label} lacks {arr.nchunks - arr.nchunks_initialized} of its "
+                     f"{arr.nchunks} chunk files{f' (first: {label}/{first})' if first else ''}, which would read "
+                     "as zeros; regenerate it with `vita-bench demos` or restore the missing files")
 
 
 def _check_finite(path: Path, data: dict[str, np.ndarray], ends: np.ndarray) -> None:
