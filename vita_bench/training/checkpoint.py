@@ -90,6 +90,27 @@ class Checkpoint:
                                  f"expected {kind.__name__}")
         if self.config.get("variant", "default") != self.run.variant:
             raise UsageError(f"checkpoint {path} is malformed: its config and run identity disagree on the variant")
+        self._check_counts(path)
+
+    def _check_counts(self, path: Path) -> None:
+        """Refuse counters no training could have written (an edited file): they would be recorded."""
+        def whole(value, low: int) -> bool:
+            return isinstance(value, int) and not isinstance(value, bool) and value >= low
+
+        problems = []
+        if not whole(self.step, 0):
+            problems.append(f"step {self.step!r} (a count of training steps, >= 0)")
+        if not whole(self.best_episodes, 0):
+            problems.append(f"best_episodes {self.best_episodes!r} (>= 0)")
+        if self.best_step is not None and not (whole(self.best_step, 0) and self.best_step <= self.step):
+            problems.append(f"best_step {self.best_step!r} (between 0 and step {self.step!r})")
+        if self.best_success is not None and not (isinstance(self.best_success, (int, float))
+                                                  and 0.0 <= self.best_success <= 1.0):
+            problems.append(f"best_success {self.best_success!r} (a rate in [0, 1])")
+        if not whole(self.world_size, 1):
+            problems.append(f"world_size {self.world_size!r} (>= 1)")
+        if problems:
+            raise UsageError(f"checkpoint {path} is malformed: impossible {'; '.join(problems)}; it was not evaluated")
 
     def save(self, path: str | Path) -> Path:
         """Written to a temporary file beside ``path``, then renamed over it."""
