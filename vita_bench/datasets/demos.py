@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing
+import os
 import time
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor
@@ -24,7 +25,7 @@ from vita_bench.datasets.store import (
     is_image_key,
 )
 from vita_bench.envs import get_task, make_env, make_expert
-from vita_bench.envs.processes import worker_start_method
+from vita_bench.envs.processes import die_with, worker_start_method
 from vita_bench.errors import UsageError
 from vita_bench.progress import progress_bar
 from vita_bench.stats import wilson_interval
@@ -136,8 +137,9 @@ _WORKER_RECORDER: _Recorder | None = None
 
 
 def _init_worker(task: str, with_images: bool, extra_cameras: tuple[str, ...],
-                 image_size: tuple[int, int] | None) -> None:
+                 image_size: tuple[int, int] | None, caller: int) -> None:
     global _WORKER_RECORDER
+    die_with(caller)  # a kill -9 of the caller must not leave this worker (and the forkserver) running
     _WORKER_RECORDER = _Recorder(task, with_images, extra_cameras, image_size)
 
 
@@ -165,7 +167,7 @@ def recorded_episodes(
         # a worker that dies raises BrokenProcessPool here instead of hanging the run
         context = multiprocessing.get_context(worker_start_method())
         with ProcessPoolExecutor(workers, context, initializer=_init_worker,
-                                 initargs=(task, with_images, extra_cameras, image_size)) as pool:
+                                 initargs=(task, with_images, extra_cameras, image_size, os.getpid())) as pool:
             try:
                 yield pool.map(_record_in_worker, seeds)
             finally:

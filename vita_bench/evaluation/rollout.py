@@ -14,6 +14,7 @@ that keep state across steps.
 
 from __future__ import annotations
 
+import os
 from collections import deque
 from dataclasses import dataclass, field
 from functools import partial
@@ -24,7 +25,7 @@ from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv
 
 from vita_bench.datasets.observation import policy_observation
 from vita_bench.envs import get_task, make_env
-from vita_bench.envs.processes import worker_start_method
+from vita_bench.envs.processes import die_with, worker_start_method
 from vita_bench.errors import UsageError
 from vita_bench.policies import episode_memory
 from vita_bench.policies.noise import episode_generator
@@ -58,12 +59,20 @@ def _index(obs, rows):
     return obs[rows]
 
 
+def _made_in_worker(make, caller: int) -> gym.Env:
+    if os.getpid() != caller:  # AsyncVectorEnv also builds one env in the caller, for its spaces
+        die_with(caller)  # a kill -9 of the evaluation must not leave its env workers running
+    return make()
+
+
 def make_vector_env(task: str, num_envs: int, render_pixels: bool, vectorization: str,
                     make=make_env, image_size: tuple[int, int] | None = None) -> gym.vector.VectorEnv:
     """``num_envs`` copies of the task; ``image_size`` renders the camera at that size (default: the task's)."""
     kwargs = {"image_size": tuple(image_size)} if image_size is not None else {}
     fns = [partial(make, task, render_pixels=render_pixels, **kwargs) for _ in range(num_envs)]
     if vectorization == "async" and num_envs > 1:
+        # each worker builds its env after it starts watching this process (die_with)
+        fns = [partial(_made_in_worker, fn, os.getpid()) for fn in fns]
         return AsyncVectorEnv(fns, autoreset_mode=AutoresetMode.DISABLED, context=worker_start_method())
     if vectorization in ("sync", "async"):
         return SyncVectorEnv(fns, autoreset_mode=AutoresetMode.DISABLED)
