@@ -302,8 +302,21 @@ def evaluate(checkpoint: str | Path, protocol: EvalProtocol, execution: Executio
                                progress=execution.progress, recorder=recorder)
 
 
-def record(result: EvalResult, results: str | Path) -> Path:
-    return append_result(results, result.row, result.episodes)
+def record(result: EvalResult, results: str | Path, videos: list[Path] = ()) -> tuple[Path, Path]:
+    """The evaluation's record, as one unit: ``eval_info.json`` (and the ``videos``) first, then the
+    row. When the outputs cannot be written no row is appended; when the row cannot be, the outputs
+    are removed: a rerun records the evaluation once. Returns the store and the outputs' directory."""
+    import shutil
+
+    from vita_bench.evaluation.eval_info import save_eval_outputs
+
+    outputs = save_eval_outputs(result, results, videos)
+    try:
+        append_result(results, result.row, result.episodes)
+    except BaseException:
+        shutil.rmtree(outputs, ignore_errors=True)
+        raise
+    return Path(results), outputs
 
 
 def check_results(results: str | Path) -> Path:

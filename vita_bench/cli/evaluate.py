@@ -63,7 +63,7 @@ def _checkpoint_to_evaluate(args, protocol, workspace, execution):
 
 def cmd_eval(args) -> int:
     from vita_bench import pipeline
-    from vita_bench.evaluation.eval_info import save_eval_outputs, video_staging
+    from vita_bench.evaluation.eval_info import video_staging
     from vita_bench.leaderboard.results import episodes_path
     from vita_bench.policies.precision import check_precision
     from vita_bench.runspec import EvalProtocol
@@ -75,16 +75,21 @@ def cmd_eval(args) -> int:
     check_precision(args.precision, execution.device)  # before any training or rollout
     pipeline.check_results(workspace.results)  # refuse before the work if the store can't take the row
     videos = video_request_from_args(args)
+    if videos is not None and args.task is not None:  # before any training, when the task is named
+        from vita_bench.evaluation.video import check_video_space
+
+        check_video_space(args.task, videos, workspace.results.parent, min(execution.envs, args.episodes))
     checkpoint, run = _checkpoint_to_evaluate(args, protocol, workspace, execution)
     with contextlib.ExitStack() as stack:
         recorder = None
         if videos is not None:
-            from vita_bench.evaluation.video import EpisodeVideos
+            from vita_bench.evaluation.video import EpisodeVideos, check_video_space
 
+            # the task of a --checkpoint file is known only now, still before the rollouts
+            check_video_space(run.task, videos, workspace.results.parent, min(execution.envs, args.episodes))
             recorder = EpisodeVideos(run.task, videos, stack.enter_context(video_staging(workspace.results)))
         result = pipeline.evaluate(checkpoint, protocol, execution, recorder)
-        path = pipeline.record(result, workspace.results)
-        outputs = save_eval_outputs(result, workspace.results, recorder.finish() if recorder else [])
+        path, outputs = pipeline.record(result, workspace.results, recorder.finish() if recorder else [])
     row = result.row
     print_row(row)
     print(f"latency per chunk (batch 1, {row.device}): {row.latency_ms_median:.2f} ms median, "

@@ -30,9 +30,9 @@ def cmd_rl(args) -> int:
     if result.trained:
         print(f"trained {run.spec.steps} steps in {result.seconds:.0f} s; checkpoint {result.checkpoint}")
     evaluated = pipeline.evaluate(result.checkpoint, protocol, execution)
-    path = pipeline.record(evaluated, workspace.results)
+    path, outputs = pipeline.record(evaluated, workspace.results)
     print_row(evaluated.row)
-    print(f"appended to {path}")
+    print(f"appended to {path}; eval_info.json in {outputs}")
     return 0
 
 

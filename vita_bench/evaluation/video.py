@@ -168,6 +168,36 @@ class Mp4Writer:
         self._container.close()
 
 
+COMPRESSION = 10
+"""How many times smaller than raw YUV 4:2:0 an H.264 frame (crf 23) is assumed to be, at the
+least: rendered scenes compress 50-100 times, so the estimate below errs on the large side."""
+
+
+def video_bytes_estimate(task: str, request: VideoRequest, envs: int = 1) -> int:
+    """The disk the videos of ``request`` may take at once, estimated before any rollout: every
+    kept video at the task's episode step limit, plus (when outcomes decide) one in flight per env."""
+    view = view_of(task)
+    h, w = view.size
+    width = w * max(1, len(view.cameras))
+    frames = get_task(task).max_episode_steps + 1
+    videos = request.count + (0 if request.selection == "first" else max(1, envs))
+    return int(videos * frames * h * width * 1.5 / COMPRESSION)
+
+
+def check_video_space(task: str, request: VideoRequest, directory: str | Path, envs: int = 1) -> None:
+    """Refuse, in one line and before the rollouts, videos that would not fit in ``directory``'s disk."""
+    import shutil
+
+    need = video_bytes_estimate(task, request, envs)
+    directory = Path(directory)
+    while not directory.exists() and directory != directory.parent:  # the nearest existing ancestor
+        directory = directory.parent
+    free = shutil.disk_usage(directory).free
+    if free < need:
+        raise UsageError(f"--videos {request.count} of {task} may need about {need / 2**20:.0f} MiB and "
+                         f"{directory} has {free / 2**20:.0f} MiB free: free some space or ask for fewer videos")
+
+
 def video_name(episode: int, seed: int, success: bool, length: int) -> str:
     return f"episode{episode:03d}_seed{seed}_{'success' if success else 'failure'}_{length}steps.mp4"
 
