@@ -132,3 +132,50 @@ def test_done_keys_read_ids_as_text(tmp_path):
     path = tmp_path / "results.csv"
     append_result(path, dummy_row(0, run_id="0123456789", protocol_id="12e45678"))  # digits only; around one 'e'
     assert done_keys(path) == {("0123456789", "12e45678")}
+
+
+def test_sweep_rows_get_eval_info_reruns_keep_the_record_and_overlaps_never_duplicate(
+        local_ray, workdir, pusht_store_path, capsys, monkeypatch):
+    import json
+    from pathlib import Path
+
+    flags = _sweep_flags(pusht_store_path, "--seeds", "3", "--set-grid", "lr=3e-4")
+    assert main(flags) == 0
+    row_id = read_results("results/results.csv").row_id[0]
+    info = json.loads((workdir / "results" / "results_evals" / row_id / "eval_info.json").read_text())
+    assert info["row_id"] == row_id and len(info["per_episode"]) == 1  # every sweep row has its eval_info.json
+    log = next((workdir / "runs").rglob("sweep-job.log"))
+    private = Path(log.read_text().split("--results ")[1].split()[0])
+    assert private.is_file() and private.parent.parent == log.parent  # the log names the job's own, kept store
+    status_path = next((workdir / "results" / "sweeps").glob("sweep-*[0-9a-f].csv"))
+    first = pd.read_csv(status_path, dtype=str, keep_default_na=False)
+    assert first.status.tolist() == ["done"] and first.attempts.tolist() == ["1"]
+
+    # Rerunning the finished sweep keeps the record of what ran (not "skipped, 0 attempts").
+    capsys.readouterr()
+    assert main(flags) == 0
+    assert "0 run, 1 skipped (had results)" in capsys.readouterr().out
+    again = pd.read_csv(status_path, dtype=str, keep_default_na=False)
+    columns = ["status", "attempts", "seconds", "node", "row_id"]
+    assert again[columns].values.tolist() == first[columns].values.tolist()
+
+    # Another sweep planned before that row existed (overlapping grids on one store): its job looks
+    # again when it starts, runs nothing and appends nothing.
+    monkeypatch.setattr("vita_bench.sweep.driver.done_keys", lambda path: set())
+    assert main(flags) == 0
+    assert "0 run, 1 skipped (had results)" in capsys.readouterr().out
+    assert len(read_results("results/results.csv")) == 1
+
+
+def test_an_append_checks_the_key_again_under_the_lock(tmp_path):
+    from helpers.results import dummy_episode, dummy_row
+
+    from vita_bench.leaderboard.results import append_rows
+
+    store = tmp_path / "results.csv"
+    row = dummy_row(0, run_id="r", protocol_id="p")
+    assert append_rows(store, [row.to_dict()], [dummy_episode(0).__dict__], unless_recorded=True)
+    before = store.read_bytes()
+    twin = dummy_row(1, run_id="r", protocol_id="p")  # the same cell, evaluated by an overlapping sweep
+    assert not append_rows(store, [twin.to_dict()], [dummy_episode(1).__dict__], unless_recorded=True)
+    assert store.read_bytes() == before

@@ -40,7 +40,7 @@ def cmd_sweep(args) -> int:
                            cpus_per_job=args.cpus_per_job, gpus_per_job=args.gpus_per_job, retries=args.retries,
                            address=args.address, device=args.device, progress=not args.quiet)
     report = run_sweep(jobs, options)
-    print(f"sweep done: {report.count('done')} run, {report.count('skipped')} skipped (had results), "
+    print(f"sweep done: {report.ran} run, {report.had_results} skipped (had results), "
           f"{report.count('failed')} failed; status in {report.status_path}")
     table, path = write_sweep_leaderboard(jobs, options.results, report.status_path)
     if table is not None:

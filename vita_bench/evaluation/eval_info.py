@@ -15,9 +15,12 @@ import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from vita_bench.evaluation.evaluate import EvalResult
 from vita_bench.fileio import TEMP_SUFFIX, atomic_write_dir, temp_prefix
+
+if TYPE_CHECKING:  # a sweep's driver and Ray workers place these files without importing torch
+    from vita_bench.evaluation.evaluate import EvalResult
 
 
 def evals_root(results: str | Path) -> Path:
@@ -76,3 +79,8 @@ def save_eval_outputs(result: EvalResult, results: str | Path, videos: list[Path
         (tmp / "eval_info.json").write_text(json.dumps(eval_info(result, names), indent=2) + "\n")
 
     return atomic_write_dir(target, write)
+
+
+def save_eval_info_text(text: str, row_id: str, results: str | Path) -> Path:
+    """``results_evals/<row_id>/eval_info.json`` from its text (a sweep job's, written elsewhere), atomically."""
+    return atomic_write_dir(evals_root(results) / row_id, lambda tmp: (tmp / "eval_info.json").write_text(text))

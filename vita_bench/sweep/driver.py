@@ -1,11 +1,17 @@
 """The sweep driver: schedules jobs on Ray, retries failures, records every outcome, resumes.
 
 - A job whose run already has a row for the sweep's protocol in the results store is skipped, so
-  rerunning an interrupted (or finished) sweep does only what is missing.
+  rerunning an interrupted (or finished) sweep does only what is missing. The check is made when
+  the sweep is planned, again when a job starts (on its worker, when it sees the store) and again
+  under the store's lock before its row is appended, so two sweeps sharing cells on one store
+  never record a cell twice.
+- A rerun keeps the status file's record of what ran: a job done earlier stays "done" with its
+  attempts, seconds, node and row id; "skipped" is for a job whose row some other command made.
 - A job that fails is retried ``retries`` times, then recorded as failed with its error line; the
   sweep goes on.
-- The driver appends every job's row to the results store (under the store's lock) and rewrites
-  the sweep's status file (one row per job) atomically after each outcome.
+- The driver writes every job's ``eval_info.json`` beside the results store, then appends its row
+  (under the store's lock), and rewrites the sweep's status file (one row per job) atomically after
+  each outcome.
 
 Ray runs the jobs: a local instance by default (``ray.init()``, nothing to set up), or a cluster
 given by ``address`` or ``RAY_ADDRESS`` (after ``ray start --head`` on one machine and
@@ -16,6 +22,7 @@ given by ``address`` or ``RAY_ADDRESS`` (after ``ray start --head`` on one machi
 from __future__ import annotations
 
 import os
+import shutil
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,11 +30,12 @@ from pathlib import Path
 import pandas as pd
 
 from vita_bench.errors import UsageError
+from vita_bench.evaluation.eval_info import save_eval_info_text
 from vita_bench.fileio import atomic_write
-from vita_bench.leaderboard.results import append_rows, check_store, done_keys
+from vita_bench.leaderboard.results import append_rows, check_store, done_keys, row_of
 from vita_bench.progress import progress_bar
 from vita_bench.sweep.grid import Job, sweep_id
-from vita_bench.sweep.job import JobOutcome
+from vita_bench.sweep.job import PRIVATE_STORE, JobOutcome
 from vita_bench.workspace import Workspace
 
 STATUS_COLUMNS = ["job", "task", "policy", "seed", "overrides", "run_id", "protocol_id", "status", "attempts",
@@ -60,9 +68,21 @@ class SweepOptions:
 class SweepReport:
     status: pd.DataFrame
     status_path: Path
+    earlier: int = 0
+    """Jobs that are "done" from an earlier call of this sweep (not run by this one)."""
 
     def count(self, status: str) -> int:
         return int((self.status.status == status).sum())
+
+    @property
+    def ran(self) -> int:
+        """Jobs this call ran to a row."""
+        return self.count("done") - self.earlier
+
+    @property
+    def had_results(self) -> int:
+        """Jobs this call did not run because the store held their row."""
+        return self.count("skipped") + self.earlier
 
 
 def status_path(results: Path, jobs: list[Job]) -> Path:
@@ -80,6 +100,24 @@ def _status_row(job: Job, index: int) -> dict:
             "overrides": " ".join(f"{k}={v}" for k, v in job.overrides.items()), "run_id": job.run.run_id,
             "protocol_id": job.protocol.protocol_id, "status": "pending", "attempts": 0, "seconds": 0.0,
             "node": "", "row_id": "", "error": ""}
+
+
+def _earlier_status(path: Path) -> dict[tuple[str, str], dict]:
+    """The "done" rows of this sweep's status file from an earlier call, by (run_id, protocol_id);
+    an unreadable or older-format file counts as none (it is rewritten)."""
+    try:
+        frame = pd.read_csv(path, dtype=str, keep_default_na=False)
+    except (OSError, ValueError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError):
+        return {}
+    if list(frame.columns) != STATUS_COLUMNS:
+        return {}
+    return {(r["run_id"], r["protocol_id"]): r for r in frame.to_dict("records") if r["status"] == "done"}
+
+
+def _keep_earlier(row: dict, earlier: dict) -> None:
+    """``row`` (a job the store holds) takes the earlier call's record of running it."""
+    row.update(status="done", attempts=int(earlier["attempts"] or 0), seconds=float(earlier["seconds"] or 0.0),
+               node=earlier["node"], row_id=earlier["row_id"], error="")
 
 
 def _start_ray(address: str | None, cpus: float) -> bool:
@@ -112,10 +150,14 @@ def run_sweep(jobs: list[Job], options: SweepOptions, say: Callable[[str], None]
     path = status_path(options.results, jobs)
     rows = [_status_row(job, k) for k, job in enumerate(jobs)]
     done = done_keys(options.results) if options.results.exists() else set()
-    todo = []
+    earlier = _earlier_status(path) if path.exists() else {}
+    todo, kept = [], 0
     for job, row in zip(jobs, rows):
-        if job.key in done:
-            row["status"] = "skipped"
+        if job.key in done and job.key in earlier:
+            _keep_earlier(row, earlier[job.key])
+            kept += 1
+        elif job.key in done:
+            row.update(status="skipped", row_id=row_of(options.results, job.key))
         else:
             todo.append((job, row))
 
@@ -126,7 +168,7 @@ def run_sweep(jobs: list[Job], options: SweepOptions, say: Callable[[str], None]
     say(f"sweep {sweep_id(jobs)}: {len(jobs)} jobs, {len(jobs) - len(todo)} already have results; status in {path}")
     write_status()
     if not todo:
-        return SweepReport(pd.DataFrame(rows, columns=STATUS_COLUMNS), path)
+        return SweepReport(pd.DataFrame(rows, columns=STATUS_COLUMNS), path, kept)
 
     started = _start_ray(options.address, options.cpus_per_job)
     # max_retries=0: a failed job is retried by the loop below, which records each attempt.
@@ -136,9 +178,22 @@ def run_sweep(jobs: list[Job], options: SweepOptions, say: Callable[[str], None]
     def submit(job: Job, row: dict):
         row["attempts"] += 1
         row["status"] = "running"
-        log = Workspace(runs=options.runs).run_directory(job.run) / "sweep-job.log"
-        log.parent.mkdir(parents=True, exist_ok=True)
-        return remote.remote(list(job.argv), execution, options.cpus_per_job, str(log))
+        directory = Workspace(runs=options.runs).run_directory(job.run)
+        directory.mkdir(parents=True, exist_ok=True)
+        return remote.remote(list(job.argv), execution, options.cpus_per_job, str(directory / "sweep-job.log"),
+                             str(directory / PRIVATE_STORE), str(options.results), job.key)
+
+    def record(job: Job, row: dict, outcome: JobOutcome) -> None:
+        """The job's eval_info.json, then its row unless the store got one meanwhile (another sweep)."""
+        row_id = outcome.rows[0]["row_id"]
+        written = [save_eval_info_text(text, rid, options.results) for rid, text in outcome.eval_infos.items()]
+        if append_rows(options.results, outcome.rows, outcome.episodes, unless_recorded=True):
+            row.update(status="done", row_id=row_id, error="")
+            return
+        for directory in written:  # the row is not ours: neither is its eval_info.json
+            shutil.rmtree(directory, ignore_errors=True)
+        row.update(status="skipped", row_id=row_of(options.results, job.key), error="")
+        say(f"job {row['job']} ({job.label()}): another sweep recorded this run first; its row is kept")
 
     pending = {submit(job, row): (job, row) for job, row in todo}
     bar = progress_bar(total=len(todo), desc="sweep", unit="job", disable=not options.progress)
@@ -151,9 +206,10 @@ def run_sweep(jobs: list[Job], options: SweepOptions, say: Callable[[str], None]
             except ray.exceptions.RayError as exc:  # the worker died, was killed, or lost its node
                 outcome = JobOutcome(-1, 0.0, error=f"{type(exc).__name__}: {str(exc).splitlines()[0]}")
             row.update(seconds=round(row["seconds"] + outcome.seconds, 1), node=outcome.node, error=outcome.error)
-            if outcome.ok:
-                append_rows(options.results, outcome.rows, outcome.episodes)
-                row.update(status="done", row_id=outcome.rows[0]["row_id"], error="")
+            if outcome.recorded_as:  # the store got the row after planning: nothing ran
+                row.update(status="skipped", row_id=outcome.recorded_as, error="")
+            elif outcome.ok:
+                record(job, row, outcome)
             elif row["attempts"] <= options.retries:
                 say(f"job {row['job']} ({job.label()}) failed, retrying: {outcome.error}")
                 pending[submit(job, row)] = (job, row)
@@ -177,7 +233,7 @@ def run_sweep(jobs: list[Job], options: SweepOptions, say: Callable[[str], None]
         bar.close()
         if started:
             ray.shutdown()
-    return SweepReport(pd.DataFrame(rows, columns=STATUS_COLUMNS), path)
+    return SweepReport(pd.DataFrame(rows, columns=STATUS_COLUMNS), path, kept)
 
 
 def write_sweep_leaderboard(jobs: list[Job], results: Path, status: Path) -> tuple[pd.DataFrame | None, Path]:
