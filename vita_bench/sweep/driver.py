@@ -187,11 +187,16 @@ def run_sweep(jobs: list[Job], options: SweepOptions, say: Callable[[str], None]
         """The job's eval_info.json, then its row unless the store got one meanwhile (another sweep)."""
         row_id = outcome.rows[0]["row_id"]
         written = [save_eval_info_text(text, rid, options.results) for rid, text in outcome.eval_infos.items()]
-        if append_rows(options.results, outcome.rows, outcome.episodes, unless_recorded=True):
+        appended = False
+        try:
+            appended = append_rows(options.results, outcome.rows, outcome.episodes, unless_recorded=True)
+        finally:
+            if not appended:  # no row of ours (another sweep's, or a failed append): no eval_info.json either
+                for directory in written:
+                    shutil.rmtree(directory, ignore_errors=True)
+        if appended:
             row.update(status="done", row_id=row_id, error="")
             return
-        for directory in written:  # the row is not ours: neither is its eval_info.json
-            shutil.rmtree(directory, ignore_errors=True)
         row.update(status="skipped", row_id=row_of(options.results, job.key), error="")
         say(f"job {row['job']} ({job.label()}): another sweep recorded this run first; its row is kept")
 

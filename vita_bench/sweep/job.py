@@ -4,7 +4,7 @@ The job runs the ordinary pipeline in a fresh interpreter (as diffusion_policy's
 each job as a subprocess): a crash, a CUDA context or a leaked thread pool dies with the job, and
 the rendering rules hold as for any command (``MUJOCO_GL`` set before MuJoCo is imported, workers
 started by forkserver/spawn). The job writes its results row to a private store,
-``<run directory>/sweep-job/results.csv`` (emptied when an attempt starts, kept after it, so the
+``<run directory>/.sweep-job/results.csv`` (emptied when an attempt starts, kept after it, so the
 job's log names files that exist and a killed sweep leaves nothing in ``/tmp``), and returns the
 CSV rows and the evaluation's ``eval_info.json`` as text; the driver is the one writer of the
 sweep's results store, so workers on other machines need no shared results file.
@@ -31,8 +31,8 @@ from vita_bench.errors import UsageError
 from vita_bench.evaluation.eval_info import evals_root
 from vita_bench.leaderboard.results import episodes_path, row_of
 
-PRIVATE_STORE = "sweep-job"
-"""The job's private results directory inside its run directory."""
+PRIVATE_STORE = ".sweep-job"
+"""The job's private results directory inside its run directory (a dot name: not one of the run's files)."""
 
 
 @dataclass
