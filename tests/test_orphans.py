@@ -49,8 +49,9 @@ def test_a_sweep_job_keeps_its_private_store_in_its_run_directory(tmp_path):
     private.mkdir()
     (private / "results.csv").write_text("a stale attempt's rows\n")
     before = {p.name for p in Path(os.environ.get("TMPDIR", "/tmp")).glob("vita-bench-job-*")}
-    outcome = run_job(["--policy", "nope", "--task", "PushT"], ["--quiet"], 1, [], str(log), private)
-    assert not outcome.ok and "nope" in outcome.error
+    # a bad flag: the eval fails at once (before torch is imported), which is all this test needs
+    outcome = run_job(["--episodes", "0"], ["--quiet"], 1, [], str(log), private)
+    assert not outcome.ok and "--episodes" in outcome.error
     assert not (private / "results.csv").exists() and (private / "stderr.txt").exists()  # emptied, then used
     assert f"--results {private / 'results.csv'}" in log.read_text()  # the log names the job's own store
     assert {p.name for p in Path(os.environ.get("TMPDIR", "/tmp")).glob("vita-bench-job-*")} == before
