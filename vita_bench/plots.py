@@ -26,14 +26,17 @@ FORMATS = ("png", "svg")
 
 
 def save_figure(fig: Figure, out: str | Path) -> list[Path]:
-    """``out`` as ``out.png`` and ``out.svg`` (an extension given on ``out`` is replaced)."""
+    """``out`` as ``out.png`` and ``out.svg`` (an extension given on ``out`` is replaced); an existing file
+    there is replaced only if it is a vita-bench figure (:mod:`vita_bench.outputs`)."""
     stem = Path(out)
     stem = stem.with_suffix("") if stem.suffix.lower().lstrip(".") in FORMATS else stem
-    paths = []
-    for fmt in FORMATS:
-        path = stem.with_name(f"{stem.name}.{fmt}")
-        paths.append(atomic_write(path, lambda tmp, fmt=fmt: fig.savefig(tmp, format=fmt, dpi=120,
-                                                                          bbox_inches="tight")))
+    from vita_bench.outputs import FIGURE_METADATA, claim_file, is_figure
+
+    # both claimed before either is written: a refused .svg must not leave a new .png behind
+    paths = [claim_file(stem.with_name(f"{stem.name}.{fmt}"), "a figure", is_figure) for fmt in FORMATS]
+    for path, fmt in zip(paths, FORMATS):
+        atomic_write(path, lambda tmp, fmt=fmt: fig.savefig(tmp, format=fmt, dpi=120, bbox_inches="tight",
+                                                            metadata=FIGURE_METADATA[fmt]))
     return paths
 
 

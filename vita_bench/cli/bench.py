@@ -14,6 +14,9 @@ COLUMNS = ["variant", "preset", "image", "precision", "compiled", "params_m", "c
            "head_latency_ms", "head_latency_p90_ms", "infer_mem_mib", "head_mib_read", "roofline_ms", "roofline_x",
            "train_mem_mib", "train_step_ms", "head_latency_x_vita", "infer_mem_x_vita"]
 """The printed columns (``--out`` writes every column)."""
+TABLE_LEAD = ("task", "device")
+"""The first columns of every bench table (:func:`vita_bench.evaluation.bench.run_bench`): how a table
+``--out`` may replace is recognized."""
 
 
 def add_arguments(p) -> None:
@@ -67,11 +70,14 @@ def cmd_bench(args) -> int:
     from vita_bench.evaluation.bench import plot, run_bench
     from vita_bench.fileio import check_writable
     from vita_bench.leaderboard.results import write_table
+    from vita_bench.outputs import claim_file, is_figure, table_with_columns
 
     options = options_from_args(args)
-    for out in (args.out, args.plot):  # refuse an unwritable output before minutes of measuring
-        if out:
-            check_writable(out)
+    # refuse an output it may not replace, or cannot write, before minutes of measuring
+    if args.out:
+        check_writable(claim_file(args.out, "a bench table", table_with_columns("csv", TABLE_LEAD)))
+    if args.plot:
+        check_writable(claim_file(args.plot, "a figure", is_figure, flag="--plot"))
     table = run_bench(options)
     print(table[[c for c in COLUMNS if c in table]].to_string(index=False, float_format=lambda v: f"{v:.3f}"))
     print(f"device {table.device.iloc[0]}; copy bandwidth {table.bandwidth_gbs.iloc[0]:.1f} GB/s"

@@ -11,10 +11,12 @@ FORMAT_HELP = "robomimic: an HDF5 file (data/demo_k/...); lerobot: a LeRobotData
 
 
 def cmd_import(args) -> int:
-    from vita_bench.fileio import check_apart, check_writable
+    from vita_bench.fileio import check_apart
+    from vita_bench.outputs import claim_dir, is_episode_store
 
     source = Path(args.file)
-    out = check_writable(check_apart(source, args.out or Path(args.data) / args.task / f"{args.format}-{source.stem}.zarr"))
+    out = check_apart(source, args.out or Path(args.data) / args.task / f"{args.format}-{source.stem}.zarr")
+    claim_dir(out, "an episode store", is_episode_store)  # nothing is made (no parent directory) until it succeeds
     if args.format == "robomimic":
         from vita_bench.datasets.robomimic_hdf5 import import_robomimic
 
@@ -55,8 +57,11 @@ def register(sub) -> None:
     p.add_argument("format", choices=IMPORT_FORMATS, help=FORMAT_HELP)
     p.add_argument("file", metavar="SOURCE", help="the file (robomimic) or directory (lerobot)")
     p.add_argument("--task", required=True, type=task_name, metavar="TASK",
-                   help="the task the demos are of (robomimic: Can or Square)")
-    p.add_argument("--out", default=None, help="store path (default DATA/TASK/<format>-<file name>.zarr)")
+                   help="the task the demos are of: robomimic's own files are Can or Square; a file or directory "
+                        "`vita-bench export` wrote is of the task of its store (any task)")
+    p.add_argument("--out", default=None,
+                   help="store path (default DATA/TASK/<format>-<file name>.zarr); only an episode store is "
+                        "replaced there, never another file or non-empty directory")
     p.add_argument("--data", default=DEFAULT_DATA, help="root of the demo stores (default ./data)")
     p.add_argument("--no-images", action="store_true", help="leave the camera images out")
     p.add_argument("--upright-images", action="store_true",
@@ -66,7 +71,9 @@ def register(sub) -> None:
     p = sub.add_parser("export", help="episode store -> a dataset in another format")
     p.add_argument("format", choices=IMPORT_FORMATS, help=FORMAT_HELP)
     p.add_argument("store", metavar="STORE", help="an episode store (.zarr)")
-    p.add_argument("--out", required=True, help="output file (robomimic) or directory (lerobot)")
+    p.add_argument("--out", required=True,
+                   help="output file (robomimic) or directory (lerobot); only what an earlier export wrote is "
+                        "replaced there (or an empty directory), never another file or directory")
     p.add_argument("--upright-images", action="store_true",
                    help="write upright images (default: robosuite's OpenGL convention, as robomimic's files)")
     p.set_defaults(func=cmd_export)

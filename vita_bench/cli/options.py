@@ -15,7 +15,6 @@ from vita_bench.errors import UsageError
 from vita_bench.imagesize import parse_hxw
 from vita_bench.workspace import DEFAULT_DATA, DEFAULT_RESULTS, DEFAULT_RUNS  # noqa: F401  (re-exported: the flags' defaults)
 
-DEFAULT_LEADERBOARD = "results/leaderboard.csv"
 DEFAULT_DEMO_WORKERS = min(8, os.cpu_count() or 1)
 DEFAULT_ENVS = min(25, os.cpu_count() or 1)
 

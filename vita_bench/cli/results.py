@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
-from vita_bench.cli.options import DEFAULT_LEADERBOARD, DEFAULT_RESULTS, Parser
+from pathlib import Path
+
+from vita_bench.cli.options import DEFAULT_RESULTS, Parser
+
+LEADERBOARD_LEAD = {"csv": ("task", "policy", "variant", "obs_mode"), "md": ("task", "policy"),
+                    "tex": ("task", "policy")}
+"""The first columns of a leaderboard table per format: how a table ``--out`` may replace is recognized."""
 
 
 def success_threshold(text: str) -> float:
@@ -18,14 +24,18 @@ def success_threshold(text: str) -> float:
 
 
 def cmd_leaderboard(args) -> int:
+    from vita_bench.fileio import check_apart
     from vita_bench.leaderboard.aggregate import compact, leaderboard
     from vita_bench.leaderboard.paper import with_paper
     from vita_bench.leaderboard.results import read_results, write_table
+    from vita_bench.outputs import claim_file, table_with_columns
 
+    out = Path(args.out) if args.out else Path(args.results).parent / f"leaderboard.{args.format}"
+    check_apart(args.results, out)  # a table over its own results store would lose every row
+    claim_file(out, "a leaderboard table", table_with_columns(args.format, LEADERBOARD_LEAD[args.format]))
     table = leaderboard(read_results(args.results), select=args.select, time_to=args.time_to, clock=args.clock)
     if args.paper and not table.empty:
         table = with_paper(table)
-    out = args.out or DEFAULT_LEADERBOARD.replace(".csv", f".{args.format}")
     write_table(table if args.format == "csv" else compact(table), out, args.format)
     if not table.empty:
         print(compact(table).to_string(index=False, float_format=lambda v: f"{v:.3f}"))
@@ -33,10 +43,18 @@ def cmd_leaderboard(args) -> int:
     return 0
 
 
+def curves_beside(runs: list[str]) -> Path:
+    """``plot curves``' default output: ``curves`` in the one run's directory, or in the runs' common parent."""
+    import os
+
+    dirs = [Path(r).parent if Path(r).suffix == ".csv" else Path(r) for r in runs]
+    return (dirs[0] if len(dirs) == 1 else Path(os.path.commonpath([d.absolute() for d in dirs]))) / "curves"
+
+
 def cmd_plot_curves(args) -> int:
     from vita_bench.plots import plot_curves
 
-    paths = plot_curves(args.runs, args.out, x=args.x)
+    paths = plot_curves(args.runs, args.out or curves_beside(args.runs), x=args.x)
     print(f"wrote {' and '.join(map(str, paths))}")
     return 0
 
@@ -46,7 +64,8 @@ def cmd_plot_leaderboard(args) -> int:
     from vita_bench.leaderboard.results import read_results
     from vita_bench.plots import plot_leaderboard
 
-    paths = plot_leaderboard(leaderboard(read_results(args.results)), args.out)
+    out = args.out or Path(args.results).parent / "leaderboard"
+    paths = plot_leaderboard(leaderboard(read_results(args.results)), out)
     print(f"wrote {' and '.join(map(str, paths))}")
     return 0
 
@@ -58,7 +77,9 @@ def register(sub) -> None:
     p.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default {DEFAULT_RESULTS})")
     p.add_argument("--format", choices=["csv", "md", "tex"], default="csv",
                    help="csv (every column), md or tex (the compact table papers and READMEs show)")
-    p.add_argument("--out", default=None, help="output file (default: results/leaderboard.<format>)")
+    p.add_argument("--out", default=None,
+                   help="output file (default: leaderboard.<format> beside --results); a file there is replaced "
+                        "only if it is a leaderboard table, never a results store")
     p.add_argument("--select", choices=["last", "best"], default="last",
                    help="each seed's success: last (the evaluated checkpoint, the suite's) or best (the best "
                         "periodic evaluation during training, the paper's protocol)")
@@ -72,11 +93,14 @@ def register(sub) -> None:
     plots = p.add_subparsers(dest="plot", required=True, metavar="FIGURE", parser_class=Parser)
     q = plots.add_parser("curves", help="loss, loss terms, periodic success and progress over steps, runs overlaid")
     q.add_argument("runs", nargs="+", metavar="RUN", help="run directories (or their train_log.csv)")
-    q.add_argument("--out", default="plots/curves", help="output path without extension (default plots/curves)")
+    q.add_argument("--out", default=None,
+                   help="output path without extension (default: curves in the run's directory, or in the runs' "
+                        "common parent)")
     q.add_argument("--x", choices=["steps", "minutes", "wall-minutes"], default="steps",
                    help="x axis: training steps, CPU minutes or wall minutes of training (periodic evaluations excluded)")
     q.set_defaults(func=cmd_plot_curves)
     q = plots.add_parser("leaderboard", help="success with 95%% intervals per task and configuration")
     q.add_argument("--results", default=DEFAULT_RESULTS, help=f"results store (default {DEFAULT_RESULTS})")
-    q.add_argument("--out", default="plots/leaderboard", help="output path without extension (default plots/leaderboard)")
+    q.add_argument("--out", default=None,
+                   help="output path without extension (default: leaderboard beside --results)")
     q.set_defaults(func=cmd_plot_leaderboard)

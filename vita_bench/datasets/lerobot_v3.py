@@ -25,11 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-from vita_bench.datasets.normalization import compute_stats
-from vita_bench.datasets.store import EXTRA_CAMERA_PREFIX, LOWDIM_KEYS, EpisodeStore
+from vita_bench.datasets.import_checks import READ_ERRORS, finish, finite, malformed, numeric, one_line
+from vita_bench.datasets.store import EXTRA_CAMERA_PREFIX, EpisodeStore
 from vita_bench.envs import get_task
 from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write_dir
+from vita_bench.version import __version__
 
 CODEBASE_VERSION = "v3.0"
 DATA_PATH = "data/chunk-{chunk_index:03d}/file-{file_index:03d}.parquet"
@@ -83,9 +84,17 @@ def _read_video(path: Path) -> np.ndarray:
 
 
 def export_lerobot(store: EpisodeStore, root: str | Path, fps: float | None = None) -> Path:
-    """``store`` as a LeRobotDataset v3.0 directory at ``root`` (written atomically)."""
+    """``store`` as a LeRobotDataset v3.0 directory at ``root`` (written atomically; a directory there is
+    replaced only if it is empty or vita-bench exported it, see :mod:`vita_bench.outputs`).
+
+    A store without ``done`` gets ``next.done`` true at each episode's last frame, as LeRobot's own
+    datasets have it; :data:`MARK_PATH` says so, and :func:`import_lerobot` leaves it out again."""
     import pyarrow as pa
     import pyarrow.parquet as pq
+
+    from vita_bench.outputs import claim_writable_dir
+
+    claim_writable_dir(root, "a LeRobot dataset", is_lerobot_export)
 
     task = store.attrs.get("task")
     if task is None:
@@ -99,9 +108,15 @@ def export_lerobot(store: EpisodeStore, root: str | Path, fps: float | None = No
     episode_index = np.concatenate([np.full(e - s, k, np.int64) for k, (s, e) in enumerate(bounds)])
     frame_index = np.concatenate([np.arange(e - s, dtype=np.int64) for s, e in bounds])
 
+    signals = dict(store.data)
+    synthesized = []
+    if "done" not in signals:  # LeRobot's readers expect next.done
+        signals["done"] = np.isin(np.arange(n), store.episode_ends - 1)
+        synthesized.append(NAMES["done"])
+
     def write(tmp: Path) -> None:
         columns, features, stats = {}, {}, {}
-        for key, value in store.data.items():
+        for key, value in signals.items():
             if key in videos:
                 continue
             name = _feature_name(key)
@@ -153,55 +168,203 @@ def export_lerobot(store: EpisodeStore, root: str | Path, fps: float | None = No
                 "features": features}
         (tmp / "meta" / "info.json").write_text(json.dumps(info, indent=2) + "\n")
         (tmp / "meta" / "stats.json").write_text(json.dumps(stats, indent=2) + "\n")
+        mark = {"written_by": "vita-bench", "version": __version__, "synthesized": synthesized}
+        (tmp / MARK_PATH).write_text(json.dumps(mark, indent=2) + "\n")
 
     return atomic_write_dir(root, write)
 
 
+MARK_PATH = "meta/vita_bench.json"
+"""Written into every export (written_by, version, synthesized): what lets ``export`` replace the
+directory and ``import`` leave out the columns the export made up."""
+REQUIRED = ("action", "observation.state", "observation.environment_state")
+"""The features a store needs (its ``action``, ``agent_pos`` and ``environment_state``)."""
+
+
+def is_lerobot_export(path: Path) -> bool:
+    """Whether the directory ``path`` is a LeRobot dataset vita-bench exported (its :data:`MARK_PATH`)."""
+    return bool(_mark(Path(path)))
+
+
+def _mark(root: Path) -> dict:
+    try:
+        mark = json.loads((root / MARK_PATH).read_text())
+    except (OSError, ValueError):
+        return {}
+    return mark if isinstance(mark, dict) and mark.get("written_by") == "vita-bench" else {}
+
+
+def _info(root: Path) -> dict:
+    """``meta/info.json``, checked: an object of this codebase version, with features and sane totals."""
+    info_path = root / "meta" / "info.json"
+    if not info_path.is_file():
+        raise UsageError(f"{root} has no meta/info.json; is it a LeRobotDataset directory?")
+    try:
+        info = json.loads(info_path.read_text())
+    except (ValueError, UnicodeError) as exc:
+        raise UsageError(f"{info_path} is not JSON ({one_line(exc)})") from exc
+    if not isinstance(info, dict):
+        raise UsageError(f"{info_path} holds a JSON {type(info).__name__}; expected an object with "
+                         "codebase_version, fps, total_episodes, total_frames, features")
+    if info.get("codebase_version") != CODEBASE_VERSION:
+        raise UsageError(f"{root} is LeRobotDataset {info.get('codebase_version')!r}; only {CODEBASE_VERSION} is read")
+    features = info.get("features")
+    if not isinstance(features, dict) or not features or not all(isinstance(f, dict) for f in features.values()):
+        raise UsageError(f"{info_path} has no features (an object of feature name -> dtype, shape)")
+    fps = info.get("fps")
+    if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not np.isfinite(fps) or fps <= 0:
+        raise UsageError(f"{info_path} fps is {fps!r}; expected a finite number > 0")
+    for key in ("total_episodes", "total_frames"):
+        if isinstance(info.get(key), bool) or not isinstance(info.get(key), int) or info[key] < 1:
+            raise UsageError(f"{info_path} {key} is {info.get(key)!r}; expected a whole number >= 1")
+    missing = [name for name in REQUIRED if name not in features]
+    if missing:
+        raise UsageError(f"{info_path} lists no {', '.join(missing)} feature; a store needs "
+                         f"{', '.join(REQUIRED)}")
+    return info
+
+
+def _table(root: Path, info: dict):
+    """The frames of every data file, sorted by ``index``, with the columns a store needs."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    files = sorted((root / "data").glob("chunk-*/file-*.parquet"))
+    if not files:
+        raise UsageError(f"{root} has no data/chunk-*/file-*.parquet")
+    tables = []
+    for file in files:
+        with malformed(f"{file} (a parquet data file)", (*READ_ERRORS, pa.ArrowException)):
+            tables.append(pq.read_table(file))
+    for file, table in zip(files, tables):
+        missing = [c for c in ("index", "episode_index", *REQUIRED) if c not in table.column_names]
+        if missing:
+            raise UsageError(f"{file} has no column {', '.join(missing)} (meta/info.json lists the features "
+                             f"{', '.join(REQUIRED)}; every frame has index and episode_index)")
+    with malformed(f"{root}/data (its parquet files do not fit together)", (*READ_ERRORS, pa.ArrowException)):
+        table = pa.concat_tables(tables).sort_by("index")
+    where = f"{root}/data"
+    if len(table) != info["total_frames"]:
+        raise UsageError(f"{where} holds {len(table)} frames; meta/info.json total_frames says {info['total_frames']}")
+    return table
+
+
+def _column(table, name: str, feature: dict, where: str) -> np.ndarray:
+    """One feature's column as a (frames, *shape) array of its declared dtype, or one line naming it."""
+    import pyarrow as pa
+
+    shape, dtype = feature.get("shape"), feature.get("dtype")
+    if not isinstance(shape, list) or not all(isinstance(d, int) and not isinstance(d, bool) and d > 0 for d in shape):
+        raise UsageError(f"{where}: meta/info.json feature {name} has shape {shape!r}; expected a list of sizes")
+    try:
+        np_dtype = np.dtype(np.float32 if dtype == "bool" else dtype)
+    except TypeError:
+        np_dtype = None
+    if np_dtype is None or not (np.issubdtype(np_dtype, np.number) and not np.issubdtype(np_dtype, np.complexfloating)):
+        raise UsageError(f"{where}: meta/info.json feature {name} has dtype {dtype!r}; expected a numeric dtype")
+    with malformed(f"{where} column {name}", (*READ_ERRORS, pa.ArrowException)):
+        column = table.column(name).combine_chunks()
+        listed = pa.types.is_fixed_size_list(column.type) or pa.types.is_list(column.type)
+        if listed:
+            flat = column.flatten()
+            if flat.null_count or column.null_count:
+                raise UsageError(f"{where} column {name} has empty (null) entries")
+            values = numeric(f"{where} column {name}", flat.to_numpy(zero_copy_only=False))
+        else:  # a scalar per frame
+            if column.null_count:
+                raise UsageError(f"{where} column {name} has empty (null) entries")
+            values = numeric(f"{where} column {name}", column.to_numpy(zero_copy_only=False))
+    per_frame = int(np.prod(shape))
+    if values.size != len(table) * per_frame:
+        raise UsageError(f"{where} column {name} holds {values.size / max(len(table), 1):g} values per frame; "
+                         f"meta/info.json says shape {shape}")
+    rows = (len(table), *shape) if listed else (len(table),)  # a scalar column is one value per frame
+    return finite(f"{where} column {name}", values.reshape(rows).astype(np_dtype))
+
+
+def _declared_task(root: Path, task: str) -> None:
+    """Refuse a dataset whose own task or robot type names another vita-bench task (an export of that task)."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from vita_bench.envs import TASKS
+
+    spec = get_task(task)
+    try:
+        named = [str(t) for t in pq.read_table(root / "meta" / "tasks.parquet").column("task").to_pylist()]
+    except (OSError, KeyError, ValueError, pa.ArrowException):
+        named = []  # optional here: a dataset's task is free text for LeRobot
+    ours = {t.lower(): t for t in TASKS}
+    others = sorted({ours[t.lower()] for t in named if t.lower() in ours} - {spec.name})
+    if others and spec.name not in named:
+        raise UsageError(f"{root} holds {', '.join(others)} demonstrations (meta/tasks.parquet); task {spec.name} "
+                         f"needs its own, e.g. `vita-bench export lerobot` of a {spec.name} store")
+
+
 def import_lerobot(root: str | Path, task: str, images: bool = True) -> EpisodeStore:
-    """A LeRobotDataset v3.0 directory as an episode store for ``task`` (checked to fit the task).
+    """A LeRobotDataset v3.0 directory as an episode store for ``task``, refused in one line naming the
+    file and the key unless its metadata agrees with its frames and videos, every value is finite, it is
+    not another task's export, and the store passes its own validator and fits the task.
 
     Features without a store key (see the module docstring) are left out; the task's camera
     becomes ``img``, every other camera ``img_<camera>``."""
     import pyarrow as pa
-    import pyarrow.parquet as pq
 
     spec = get_task(task)
     root = Path(root)
-    info_path = root / "meta" / "info.json"
-    if not info_path.is_file():
-        raise UsageError(f"{root} has no meta/info.json; is it a LeRobotDataset directory?")
-    info = json.loads(info_path.read_text())
-    if info.get("codebase_version") != CODEBASE_VERSION:
-        raise UsageError(f"{root} is LeRobotDataset {info.get('codebase_version')!r}; only {CODEBASE_VERSION} is read")
-    files = sorted((root / "data").glob("chunk-*/file-*.parquet"))
-    if not files:
-        raise UsageError(f"{root} has no data/chunk-*/file-*.parquet")
-    table = pa.concat_tables([pq.read_table(f) for f in files]).sort_by("index")
-    features = info["features"]
-    data = {}
-    for name, feature in features.items():
-        key = _store_key(name)
-        if key is None or name not in table.column_names:
-            continue
-        column = table.column(name).combine_chunks()
-        if pa.types.is_fixed_size_list(column.type) or pa.types.is_list(column.type):
-            values = column.flatten().to_numpy(zero_copy_only=False).reshape(len(table), *feature["shape"])
-        else:  # a scalar per frame
-            values = column.to_numpy(zero_copy_only=False)
-        data[key] = values.astype(np.float32 if feature["dtype"] == "bool" else feature["dtype"])
-    episode_index = table.column("episode_index").to_numpy()
-    ends = (np.flatnonzero(np.diff(episode_index)) + 1).tolist() + [len(episode_index)]
-    video_keys = [name for name, f in features.items() if name.startswith(IMAGE_PREFIX) and f.get("dtype") == "video"]
-    for video_key in video_keys if images else ():
-        camera = video_key[len(IMAGE_PREFIX):]
-        key = "img" if camera == spec.camera else EXTRA_CAMERA_PREFIX + camera
-        videos = sorted((root / "videos" / video_key).glob("chunk-*/file-*.mp4"))
-        data[key] = np.concatenate([_read_video(v) for v in videos])
-        if len(data[key]) != len(table):
-            raise UsageError(f"{root} videos/{video_key} hold {len(data[key])} frames for {len(table)} rows")
+    if root.is_file():
+        raise UsageError(f"LeRobot source {root} is a file; give the dataset's directory (meta/info.json, data/)")
+    if not root.is_dir():
+        raise UsageError(f"LeRobot dataset {root} does not exist")
+    with malformed(str(root), (*READ_ERRORS, pa.ArrowException)):
+        info = _info(root)
+        _declared_task(root, spec.name)
+        table = _table(root, info)
+        where = f"{root}/data"
+        features, synthesized = info["features"], set(_mark(root).get("synthesized", []))
+        data = {}
+        for name, feature in features.items():
+            key = _store_key(name)
+            if key is None or name in synthesized:
+                continue
+            if name not in table.column_names:
+                if name in REQUIRED:
+                    raise UsageError(f"{where} has no column {name} (meta/info.json lists it)")
+                continue
+            data[key] = _column(table, name, feature, where)
+        episode_index = _column(table, "episode_index", {"dtype": "int64", "shape": [1]}, where).reshape(-1)
+        if (np.diff(episode_index) < 0).any():
+            raise UsageError(f"{where} episode_index goes back in index order; each episode's frames must be together")
+        ends = (np.flatnonzero(np.diff(episode_index)) + 1).tolist() + [len(episode_index)]
+        if len(ends) != info["total_episodes"]:
+            raise UsageError(f"{where} holds {len(ends)} episodes; meta/info.json total_episodes says "
+                             f"{info['total_episodes']}")
+        video_keys = [n for n, f in features.items() if n.startswith(IMAGE_PREFIX) and f.get("dtype") == "video"]
+        for video_key in video_keys if images else ():
+            camera = video_key[len(IMAGE_PREFIX):]
+            key = "img" if camera == spec.camera else EXTRA_CAMERA_PREFIX + camera
+            data[key] = _frames(root, video_key, features[video_key], len(table))
     store = EpisodeStore(data=data, episode_ends=np.asarray(ends, np.int64))
-    store.attrs.update(task=task, seed=0, camera=spec.camera if "img" in data else None,
-                       stats=compute_stats(data, LOWDIM_KEYS),
-                       **{"import": {"source": str(root), "format": "lerobot-v3.0"}})
-    store.check_fits(spec, "img" in data, root)
-    return store
+    return finish(store, spec, str(root), {"import": {"source": str(root), "format": "lerobot-v3.0"}})
+
+
+def _frames(root: Path, video_key: str, feature: dict, frames: int) -> np.ndarray:
+    """Every frame of a video feature, in order, checked against the frame count and the declared shape."""
+    import av
+
+    where = root / "videos" / video_key
+    videos = sorted(where.glob("chunk-*/file-*.mp4"))
+    if not videos:
+        raise UsageError(f"{where} has no chunk-*/file-*.mp4; meta/info.json lists the video feature {video_key}")
+    decoded = []
+    for video in videos:
+        with malformed(f"{video} (a video)", (*READ_ERRORS, av.FFmpegError)):
+            decoded.append(_read_video(video))
+    if len({d.shape[1:] for d in decoded}) > 1:
+        raise UsageError(f"{where} holds videos of different frame sizes")
+    images = np.concatenate(decoded)
+    if len(images) != frames:
+        raise UsageError(f"{root} videos/{video_key} hold {len(images)} frames for {frames} rows")
+    if feature.get("shape") not in (None, list(images.shape[1:])):
+        raise UsageError(f"{where} frames are {list(images.shape[1:])}; meta/info.json says {feature.get('shape')}")
+    return images

@@ -28,16 +28,17 @@ def demo_store_path(data_root: str | Path, task: str, demos: DemoSpec) -> Path:
 def make_demos(task: str, demos: DemoSpec, data_root: str | Path, path: str | Path | None = None, *,
                cameras: str | tuple[str, ...] | None = None, workers: int = 1, progress: bool = True,
                say: Say = print) -> Path:
-    """Generate the scripted demo set ``demos`` and save it (by default under its content name).
+    """Generate the scripted demo set ``demos`` and save it (by default under its content name); what is
+    at ``path`` is replaced only if it is an episode store (:mod:`vita_bench.outputs`).
 
     ``cameras`` adds other cameras' images (``img_<camera>``); training does not read them, so the
     store still serves the runs that its name says it does."""
     from vita_bench.datasets.demos import check_cameras, generate_demos
-    from vita_bench.fileio import check_writable
+    from vita_bench.outputs import claim_writable_dir, is_episode_store
 
     task = get_task(task).name  # the store's path and attributes use the canonical spelling
     check_cameras(task, cameras, demos.images)  # a bad name fails before anything is written
-    path = check_writable(path or demo_store_path(data_root, task, demos))
+    path = claim_writable_dir(path or demo_store_path(data_root, task, demos), "an episode store", is_episode_store)
     store, report = generate_demos(task, demos.episodes, seed=demos.seed, with_images=demos.images,
                                    progress=progress, workers=workers, cameras=cameras,
                                    image_size=demos.image_size)

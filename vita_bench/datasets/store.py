@@ -128,6 +128,14 @@ class EpisodeStore:
             attrs["stats"] = compute_stats(data, LOWDIM_KEYS)
         return cls(data=data, episode_ends=ends, attrs=attrs, path=path)
 
+    def validate(self, where: str) -> None:
+        """Run :meth:`load`'s checks (finite values, layout, image dtypes, stats) on a store built in memory,
+        e.g. by an importer before it reports success; ``where`` names it in the one-line error."""
+        _check_finite(where, self.data, self.episode_ends)
+        _check_layout(where, self.data, np.asarray(self.episode_ends))
+        if "stats" in self.attrs:
+            _check_stats(where, self.attrs["stats"], self.data)
+
     def check_fits(self, task_spec: TaskSpec, with_images: bool, path: str | Path | None = None,
                    image_size: tuple[int, int] | None = None) -> None:
         """Raise :class:`UsageError` unless these demonstrations can train a policy for ``task_spec``.
@@ -231,7 +239,7 @@ def _check_codecs(arr, where: str, label: str) -> None:
                          f"{arr.dtype} chunks, which reading could turn into running code; a store holds numeric arrays")
 
 
-def _check_finite(path: Path, data: dict[str, np.ndarray], ends: np.ndarray) -> None:
+def _check_finite(path: Path | str, data: dict[str, np.ndarray], ends: np.ndarray) -> None:
     for key, value in data.items():
         if not np.issubdtype(value.dtype, np.floating) or value.ndim == 0 or value.size == 0:
             continue
@@ -248,7 +256,7 @@ def _check_finite(path: Path, data: dict[str, np.ndarray], ends: np.ndarray) -> 
                                  f"at index {index}{episode}; every value must be finite")
 
 
-def _check_layout(path: Path, data: dict[str, np.ndarray], raw_ends: np.ndarray) -> np.ndarray:
+def _check_layout(path: Path | str, data: dict[str, np.ndarray], raw_ends: np.ndarray) -> np.ndarray:
     where = f"episode store {path} is corrupt:"
     missing = [key for key in REQUIRED_KEYS if key not in data]
     if missing:
@@ -289,7 +297,7 @@ def _check_layout(path: Path, data: dict[str, np.ndarray], raw_ends: np.ndarray)
     return ends
 
 
-def _check_stats(path: Path, stats, data: dict[str, np.ndarray]) -> None:
+def _check_stats(path: Path | str, stats, data: dict[str, np.ndarray]) -> None:
     where = f"episode store {path} has malformed normalization stats:"
     if not isinstance(stats, dict):
         raise UsageError(f"{where} attrs['stats'] is {type(stats).__name__}; expected a dict with keys "

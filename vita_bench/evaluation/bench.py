@@ -44,6 +44,7 @@ from vita_bench.evaluation.efficiency import (
     resident_bytes,
 )
 from vita_bench.fileio import atomic_write
+from vita_bench.outputs import FIGURE_METADATA
 from vita_bench.policies.base import PolicySpec
 from vita_bench.policies.config import PAPER_PRESET, build_config, canonical_preset
 from vita_bench.policies.precision import DTYPES, check_precision, convert_policy
@@ -319,6 +320,6 @@ def plot(table: pd.DataFrame, path: str) -> None:
     fig.suptitle(f"vita-bench bench: {table.task.iloc[0]} on {table.device.iloc[0]} (batch 1)")
     fig.tight_layout()
     try:
-        atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+        atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png", metadata=FIGURE_METADATA["png"]))
     finally:
         plt.close(fig)
