@@ -110,7 +110,7 @@ def _episode(h5py, demo, task: str, flip: bool, images: bool, substituted: set[s
     if steps == 0:
         raise UsageError(f"{where}/actions has no steps; every demo needs at least one")
     if "num_samples" in demo.attrs and demo.attrs["num_samples"] != steps:
-        raise UsageError(f"{where} has attrs num_samples {demo.attrs['num_samples']} but {steps} actions")
+        raise UsageError(f"{where} has the attribute num_samples {demo.attrs['num_samples']} but {steps} actions")
     episode = {"action": rows(f"{where}/actions", action, steps, spec.action_dim)}
     for key, name in SIGNALS:
         value = as_float32(f"{where}/{name}", _array(h5py, demo, name, where))
@@ -120,7 +120,7 @@ def _episode(h5py, demo, task: str, flip: bool, images: bool, substituted: set[s
         parts = []
         for name, width in AGENT_POS_PARTS:
             source = name if name in obs else SUBSTITUTES.get(name)
-            if source not in obs:
+            if source is None or source not in obs:
                 raise UsageError(f"{where} has no obs/{name}; agent_pos needs "
                                  + ", ".join(n for n, _ in AGENT_POS_PARTS))
             if source != name:
