@@ -83,8 +83,14 @@ def finish(store: EpisodeStore, spec, source: str, attrs: dict) -> EpisodeStore:
     """Validate an imported ``store`` as :meth:`EpisodeStore.load` would, then add its stats and ``attrs``
     and check that it fits the task ``spec``."""
     store.validate(f"imported from {source}")
+    store.check_fits(spec, "img" in store.data, source)  # before the task is written into its attrs
     store.attrs.update(task=spec.name, seed=0, camera=spec.camera if "img" in store.data else None,
                        stats=compute_stats(store.data, LOWDIM_KEYS), **attrs)
     store.validate(f"imported from {source}")  # the stats too
-    store.check_fits(spec, "img" in store.data, source)
     return store
+
+
+def shown(value) -> str:
+    """A value from a file, for an error line: its repr, one line, at most 60 characters."""
+    text = " ".join(repr(value).split())
+    return text if len(text) <= 60 else text[:57] + "..."

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vita_bench.datasets.import_checks import READ_ERRORS, finish, finite, malformed, numeric, one_line
+from vita_bench.datasets.import_checks import READ_ERRORS, finish, finite, malformed, numeric, one_line, shown
 from vita_bench.datasets.store import EXTRA_CAMERA_PREFIX, EpisodeStore
 from vita_bench.envs import get_task
 from vita_bench.errors import UsageError
@@ -207,16 +207,16 @@ def _info(root: Path) -> dict:
         raise UsageError(f"{info_path} holds a JSON {type(info).__name__}; expected an object with "
                          "codebase_version, fps, total_episodes, total_frames, features")
     if info.get("codebase_version") != CODEBASE_VERSION:
-        raise UsageError(f"{root} is LeRobotDataset {info.get('codebase_version')!r}; only {CODEBASE_VERSION} is read")
+        raise UsageError(f"{root} is LeRobotDataset {shown(info.get('codebase_version'))}; only {CODEBASE_VERSION} is read")
     features = info.get("features")
     if not isinstance(features, dict) or not features or not all(isinstance(f, dict) for f in features.values()):
         raise UsageError(f"{info_path} has no features (an object of feature name -> dtype, shape)")
     fps = info.get("fps")
     if isinstance(fps, bool) or not isinstance(fps, (int, float)) or not np.isfinite(fps) or fps <= 0:
-        raise UsageError(f"{info_path} fps is {fps!r}; expected a finite number > 0")
+        raise UsageError(f"{info_path} fps is {shown(fps)}; expected a finite number > 0")
     for key in ("total_episodes", "total_frames"):
         if isinstance(info.get(key), bool) or not isinstance(info.get(key), int) or info[key] < 1:
-            raise UsageError(f"{info_path} {key} is {info.get(key)!r}; expected a whole number >= 1")
+            raise UsageError(f"{info_path} {key} is {shown(info.get(key))}; expected a whole number >= 1")
     missing = [name for name in REQUIRED if name not in features]
     if missing:
         raise UsageError(f"{info_path} lists no {', '.join(missing)} feature; a store needs "
@@ -255,13 +255,13 @@ def _column(table, name: str, feature: dict, where: str) -> np.ndarray:
 
     shape, dtype = feature.get("shape"), feature.get("dtype")
     if not isinstance(shape, list) or not all(isinstance(d, int) and not isinstance(d, bool) and d > 0 for d in shape):
-        raise UsageError(f"{where}: meta/info.json feature {name} has shape {shape!r}; expected a list of sizes")
+        raise UsageError(f"{where}: meta/info.json feature {name} has shape {shown(shape)}; expected a list of sizes")
     try:
         np_dtype = np.dtype(np.float32 if dtype == "bool" else dtype)
     except TypeError:
         np_dtype = None
     if np_dtype is None or not (np.issubdtype(np_dtype, np.number) and not np.issubdtype(np_dtype, np.complexfloating)):
-        raise UsageError(f"{where}: meta/info.json feature {name} has dtype {dtype!r}; expected a numeric dtype")
+        raise UsageError(f"{where}: meta/info.json feature {name} has dtype {shown(dtype)}; expected a numeric dtype")
     with malformed(f"{where} column {name}", (*READ_ERRORS, pa.ArrowException)):
         column = table.column(name).combine_chunks()
         listed = pa.types.is_fixed_size_list(column.type) or pa.types.is_list(column.type)
@@ -366,5 +366,5 @@ def _frames(root: Path, video_key: str, feature: dict, frames: int) -> np.ndarra
     if len(images) != frames:
         raise UsageError(f"{root} videos/{video_key} hold {len(images)} frames for {frames} rows")
     if feature.get("shape") not in (None, list(images.shape[1:])):
-        raise UsageError(f"{where} frames are {list(images.shape[1:])}; meta/info.json says {feature.get('shape')}")
+        raise UsageError(f"{where} frames are {list(images.shape[1:])}; meta/info.json says {shown(feature.get('shape'))}")
     return images

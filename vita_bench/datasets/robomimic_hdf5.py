@@ -23,7 +23,11 @@ an import without it uses ``robot0_eef_quat`` in its place and records that in t
 ``import`` attribute. Their images are in robosuite's OpenGL convention (upside down), so import
 flips them upright and export flips them back (``flip_images=False`` for upright files). Other
 tasks' stores export with the store's own names (``obs/agent_pos``, ``obs/environment_state``,
-``obs/<camera>_image``). Sim ``states`` (robosuite playback) are neither read nor written.
+``obs/<camera>_image``). Any other store key (PushT's ``state``) is exported as ``obs/<key>``, and
+``rewards`` / ``dones`` a store lacks are made up for robomimic's readers; the file's root attribute
+``vita_bench`` lists both, so import gives the store back as it was. ``data.attrs["env_args"]`` is
+required: its ``env_name`` must be the task's (:data:`ROBOSUITE_ENV_NAMES`, else the task's name).
+Sim ``states`` (robosuite playback) are neither read nor written.
 """
 
 from __future__ import annotations
@@ -33,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vita_bench.datasets.import_checks import as_float32, finish, finite, malformed, numeric, one_line, rows
+from vita_bench.datasets.import_checks import as_float32, finish, finite, malformed, numeric, one_line, rows, shown
 from vita_bench.datasets.import_checks import images as images_of
 from vita_bench.datasets.store import (
     EXTRA_CAMERA_PREFIX,
@@ -109,8 +113,8 @@ def _episode(h5py, demo, task: str, flip: bool, images: bool, substituted: set[s
     steps = len(action) if action.ndim else 0
     if steps == 0:
         raise UsageError(f"{where}/actions has no steps; every demo needs at least one")
-    if "num_samples" in demo.attrs and demo.attrs["num_samples"] != steps:
-        raise UsageError(f"{where} has the attribute num_samples {demo.attrs['num_samples']} but {steps} actions")
+    if "num_samples" in demo.attrs and not np.array_equal(np.asarray(demo.attrs["num_samples"]), steps):
+        raise UsageError(f"{where} has the attribute num_samples {shown(demo.attrs['num_samples'])} but {steps} actions")
     episode = {"action": rows(f"{where}/actions", action, steps, spec.action_dim)}
     for key, name in SIGNALS:
         value = as_float32(f"{where}/{name}", _array(h5py, demo, name, where))
@@ -164,7 +168,7 @@ def _env_args(data, path: Path, task: str) -> dict:
         raise UsageError(f"{path} data.attrs['env_args'] is not a JSON object with a string env_name")
     if env_args["env_name"] != wanted:
         owner = "robosuite's " if task in ROBOSUITE_ENV_NAMES else ""
-        raise UsageError(f"{path} holds {env_args['env_name']!r} demos; task {task} is {owner}{wanted!r} "
+        raise UsageError(f"{path} holds {shown(env_args['env_name'])} demos; task {task} is {owner}{wanted!r} "
                          f"(valid: {valid})")
     return env_args
 
@@ -197,8 +201,9 @@ def import_robomimic(path: str | Path, task: str, flip_images: bool = True, imag
                  and k not in ("action", *LOWDIM_KEYS, *(key for key, _ in SIGNALS)) and not is_image_key(k)]
         episodes = [_episode(h5py, data[n], task, flip_images, images, substituted, extra, f"{path}: data/{n}")
                     for n in names]
-        if "total" in data.attrs and data.attrs["total"] != sum(len(e["action"]) for e in episodes):
-            raise UsageError(f"{path} data.attrs['total'] is {data.attrs['total']} but its demos hold "
+        if "total" in data.attrs and not np.array_equal(np.asarray(data.attrs["total"]),
+                                                        sum(len(e["action"]) for e in episodes)):
+            raise UsageError(f"{path} data.attrs['total'] is {shown(data.attrs['total'])} but its demos hold "
                              f"{sum(len(e['action']) for e in episodes)} steps")
     for episode in episodes:
         for key in [k for k in mark.get("synthesized", []) if k in episode]:
