@@ -24,9 +24,19 @@ from helpers.files import tree
 from helpers.interchange import can_file, import_command
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from hypothesis.configuration import set_hypothesis_home_dir
 
 from vita_bench.cli import main
 from vita_bench.datasets.store import EpisodeStore
+
+
+@pytest.fixture(scope="module", autouse=True)
+def hypothesis_home_in_tmp(tmp_path_factory):
+    """Hypothesis keeps caches in .hypothesis/ of the working directory; here, in pytest's temporary one."""
+    set_hypothesis_home_dir(tmp_path_factory.mktemp("hypothesis"))
+    yield
+    set_hypothesis_home_dir(None)
+
 
 BOUNDED = settings(max_examples=30, deadline=None, derandomize=True, database=None,
                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])

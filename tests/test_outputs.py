@@ -149,3 +149,13 @@ def test_bench_refuses_a_foreign_output_before_measuring(workdir, capsys):
     folder = users_folder(workdir / "folder")
     before = tree(folder)
     assert_refused(capsys, main([*bench, "--plot", str(folder)]), before, folder, "is a directory")
+
+
+@pytest.mark.parametrize("fmt", ["csv", "md", "tex"])
+def test_an_empty_leaderboard_can_be_written_again(workdir, fmt):
+    from vita_bench.leaderboard.schema import RESULT_COLUMNS
+
+    results = workdir / "results.csv"
+    results.write_text(",".join(RESULT_COLUMNS) + "\n")  # a store without rows
+    for _ in range(2):
+        assert main(["leaderboard", "--results", str(results), "--format", fmt]) == 0

@@ -139,8 +139,16 @@ def table_header(path: Path, fmt: str) -> list[str]:
 
 
 def table_with_columns(fmt: str, leading: Sequence[str]) -> Recognizer:
-    """Recognizes a table vita-bench wrote: its header starts with ``leading`` (the table's fixed columns)."""
-    return lambda path: table_header(path, fmt)[:len(leading)] == list(leading)
+    """Recognizes a table vita-bench wrote: its header starts with ``leading`` (the table's fixed columns),
+    or it is the empty table written for a store without rows (CSV and Markdown: an empty file)."""
+    def ours(path: Path) -> bool:
+        lines = [line.strip() for line in _head(path).decode("utf-8", "replace").splitlines() if line.strip()]
+        return table_header(path, fmt)[:len(leading)] == list(leading) or (fmt == "tex" and lines == _EMPTY_TEX)
+    return ours
+
+
+_EMPTY_TEX = ["\\begin{tabular}{}", "\\toprule", "\\midrule", "\\bottomrule", "\\end{tabular}"]
+"""The lines of an empty table in LaTeX (pandas' ``to_latex`` of a frame without columns)."""
 
 
 def is_figure(path: Path) -> bool:

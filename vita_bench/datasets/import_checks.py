@@ -58,7 +58,14 @@ def finite(where: str, value: np.ndarray) -> np.ndarray:
 
 def as_float32(where: str, value) -> np.ndarray:
     """A low-dimensional signal as float32, refused when it is not numbers or not finite (also after the cast)."""
-    return finite(where, numeric(where, value).astype(np.float32))
+    return finite(where, cast(finite(where, numeric(where, value)), np.float32))
+
+
+def cast(value: np.ndarray, dtype) -> np.ndarray:
+    """``value.astype(dtype)`` without numpy's overflow warning (a second line on the console): a value
+    beyond float32 becomes inf, which :func:`finite` then refuses in one line."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        return value.astype(dtype)
 
 
 def rows(where: str, value: np.ndarray, steps: int, width: int | None = None) -> np.ndarray:

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vita_bench.datasets.import_checks import READ_ERRORS, finish, finite, malformed, numeric, one_line, shown
+from vita_bench.datasets.import_checks import READ_ERRORS, cast, finish, finite, malformed, numeric, one_line, shown
 from vita_bench.datasets.store import EXTRA_CAMERA_PREFIX, EpisodeStore
 from vita_bench.envs import get_task
 from vita_bench.errors import UsageError
@@ -279,7 +279,11 @@ def _column(table, name: str, feature: dict, where: str) -> np.ndarray:
         raise UsageError(f"{where} column {name} holds {values.size / max(len(table), 1):g} values per frame; "
                          f"meta/info.json says shape {shape}")
     rows = (len(table), *shape) if listed else (len(table),)  # a scalar column is one value per frame
-    return finite(f"{where} column {name}", values.reshape(rows).astype(np_dtype))
+    label = f"{where} column {name}"
+    if np.issubdtype(np_dtype, np.integer) and not (np.issubdtype(values.dtype, np.integer) or values.dtype == bool):
+        raise UsageError(f"{label} holds {values.dtype} values; meta/info.json says {dtype}")
+    values = finite(label, values.reshape(rows))
+    return finite(label, cast(values, np_dtype))  # also after the cast: float64 beyond float32 is inf
 
 
 def _declared_task(root: Path, task: str) -> None:
