@@ -30,10 +30,11 @@ def cmd_leaderboard(args) -> int:
     from vita_bench.leaderboard.results import read_results, write_table
     from vita_bench.outputs import claim_file, table_with_columns
 
+    results = read_results(args.results)  # a missing or foreign store is refused first, as by every reader
     out = Path(args.out) if args.out else Path(args.results).parent / f"leaderboard.{args.format}"
     check_apart(args.results, out)  # a table over its own results store would lose every row
     claim_file(out, "a leaderboard table", table_with_columns(args.format, LEADERBOARD_LEAD[args.format]))
-    table = leaderboard(read_results(args.results), select=args.select, time_to=args.time_to, clock=args.clock)
+    table = leaderboard(results, select=args.select, time_to=args.time_to, clock=args.clock)
     if args.paper and not table.empty:
         table = with_paper(table)
     write_table(table if args.format == "csv" else compact(table), out, args.format)
