@@ -7,7 +7,7 @@ checkpoint and in every results row; ``config_id`` is the same hash without the 
 leaderboard averages seeds under. A reinforcement-learning run has no demos: its :class:`RLSpec`
 (algorithm, reward, hyperparameters or the imported model file) takes their place. An
 :class:`EvalProtocol` names what decides an evaluation's outcome distribution (episodes, seeds,
-checkpoint, precision); how the rollouts were executed (worker count, vectorization, batching) is
+checkpoint, precision, runtime); how the rollouts were executed (worker count, vectorization, batching) is
 recorded beside it, since it does not change results.
 """
 
@@ -24,6 +24,8 @@ from vita_bench.errors import UsageError
 CHECKPOINT_KINDS = ("last", "best", "file")
 PRECISIONS = ("fp32", "bf16", "int8")
 """Inference precisions (see :mod:`vita_bench.policies.precision`); part of the protocol."""
+RUNTIMES = ("eager", "compile", "onnx")
+"""Inference runtimes (see :mod:`vita_bench.policies.runtimes`); part of the protocol."""
 RL_SOURCES = ("trained", "imported", "residual")
 
 
@@ -217,6 +219,9 @@ class EvalProtocol:
     checkpoint: str = "last"
     """``last`` (the final weights), ``best`` (the best periodic evaluation) or ``file`` (a path)."""
     precision: str = "fp32"
+    runtime: str = "eager"
+    """``eager``, ``compile`` or ``onnx``: a graph computes the eager function up to rounding, so a
+    runtime's rows are kept apart from eager's until their parity is shown."""
 
     def __post_init__(self) -> None:
         if self.episodes < 1:
@@ -227,7 +232,12 @@ class EvalProtocol:
             raise UsageError(f"unknown checkpoint kind {self.checkpoint!r}; valid: {', '.join(CHECKPOINT_KINDS)}")
         if self.precision not in PRECISIONS:
             raise UsageError(f"unknown precision {self.precision!r}; valid: {', '.join(PRECISIONS)}")
+        if self.runtime not in RUNTIMES:
+            raise UsageError(f"unknown runtime {self.runtime!r}; valid: {', '.join(RUNTIMES)}")
 
     @property
     def protocol_id(self) -> str:
-        return short_hash(dataclasses.asdict(self), 8)
+        fields = dataclasses.asdict(self)
+        if self.runtime == "eager":  # the runtime came later: eager protocols keep the ids they had
+            del fields["runtime"]
+        return short_hash(fields, 8)

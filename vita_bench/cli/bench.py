@@ -5,12 +5,12 @@ The measuring is :mod:`vita_bench.evaluation.bench` (imported when the command r
 
 from __future__ import annotations
 
-from vita_bench.cli.options import image_size, positive_int, precision_list
+from vita_bench.cli.options import image_size, name_list, positive_int, precision_list
 from vita_bench.errors import UsageError
 
 LATENCY_SECONDS = 3.0
 """Shown in ``--calls``' help; the same budget as :data:`vita_bench.evaluation.bench.LATENCY_SECONDS`."""
-COLUMNS = ["variant", "preset", "image", "precision", "compiled", "params_m", "cond_params_m", "latency_ms",
+COLUMNS = ["variant", "preset", "image", "precision", "runtime", "compiled", "params_m", "cond_params_m", "latency_ms",
            "head_latency_ms", "head_latency_p90_ms", "infer_mem_mib", "head_mib_read", "roofline_ms", "roofline_x",
            "train_mem_mib", "train_step_ms", "head_latency_x_vita", "infer_mem_x_vita"]
 """The printed columns (``--out`` writes every column)."""
@@ -31,6 +31,9 @@ def add_arguments(p) -> None:
                         "recipe's camera size too); default: the paper's sizes")
     p.add_argument("--precision", type=precision_list, default=("fp32",),
                    help="fp32, bf16, int8 or a comma-separated list: one row per variant and precision (default fp32)")
+    p.add_argument("--runtime", type=name_list, default=("eager",),
+                   help="eager, compile, onnx or a comma-separated list: one row per variant, precision and "
+                        "runtime, each runtime's latency and roofline ratio (default eager; see docs/cli.md)")
     p.add_argument("--compile", action="store_true",
                    help="also measure each head under torch.compile (reduce-overhead mode on CUDA)")
     p.add_argument("--calls", type=positive_int, default=50,
@@ -59,8 +62,8 @@ def options_from_args(args):
 
     return BenchOptions(task=args.task, action_dim=args.action_dim, state_dim=args.state_dim,
                         image_size=args.image_size, policies=policy_names(args.policies), device=args.device,
-                        preset=args.preset, precisions=args.precision, compile=args.compile, calls=args.calls,
-                        train_steps=args.train_steps, batch_size=args.batch_size)
+                        preset=args.preset, precisions=args.precision, runtimes=args.runtime, compile=args.compile,
+                        calls=args.calls, train_steps=args.train_steps, batch_size=args.batch_size)
 
 
 def cmd_bench(args) -> int:

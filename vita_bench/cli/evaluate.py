@@ -66,13 +66,16 @@ def cmd_eval(args) -> int:
     from vita_bench.evaluation.eval_info import save_eval_outputs, video_staging
     from vita_bench.leaderboard.results import episodes_path
     from vita_bench.policies.precision import check_precision
+    from vita_bench.policies.runtimes import check_runtime
     from vita_bench.runspec import EvalProtocol
 
     kind = "file" if args.checkpoint else ("best" if args.best else "last")
-    protocol = EvalProtocol(episodes=args.episodes, eval_seed=args.eval_seed, checkpoint=kind, precision=args.precision)
+    protocol = EvalProtocol(episodes=args.episodes, eval_seed=args.eval_seed, checkpoint=kind, precision=args.precision,
+                            runtime=args.runtime)
     workspace = workspace_from_args(args)
     execution = execution_from_args(args)
     check_precision(args.precision, execution.device)  # before any training or rollout
+    check_runtime(args.runtime, execution.device, args.precision)
     pipeline.check_results(workspace.results)  # refuse before the work if the store can't take the row
     videos = video_request_from_args(args)
     checkpoint, run = _checkpoint_to_evaluate(args, protocol, workspace, execution)
@@ -120,5 +123,9 @@ def register(sub) -> None:
     p.add_argument("--precision", choices=PRECISIONS, default="fp32",
                    help="inference precision of rollouts and latency: fp32 (default), bf16 (CUDA or a CPU with "
                         "native bf16) or int8 (dynamic int8 Linear layers, CPU); part of the protocol")
+    p.add_argument("--runtime", default="eager",
+                   help="inference runtime of rollouts and latency: eager (default), compile (torch.compile with "
+                        "inductor freezing) or onnx (ONNX Runtime, CPU, fp32; the 'onnx' extra; the graph is cached "
+                        "beside the checkpoint); part of the protocol")
     add_video_args(p, "evaluation")
     p.set_defaults(func=cmd_eval)

@@ -103,6 +103,11 @@ def precision_list(text: str) -> tuple[str, ...]:
     return values
 
 
+def name_list(text: str) -> tuple[str, ...]:
+    """Comma-separated names, each kept once in order (the command checks them)."""
+    return tuple(dict.fromkeys(v.strip() for v in text.split(",") if v.strip()))
+
+
 def parse_overrides(pairs: list[str] | None) -> dict[str, str]:
     """Repeated ``--set KEY=VALUE`` as a dict (the config checks the keys and values)."""
     out = {}

@@ -3,7 +3,7 @@
 the flags and prints).
 
 Every variant is built with the paper's sizes for the task's dimensions and measured in one run on
-one device, at each asked precision: parameters (total and conditioning-only), latency per chunk at
+one device, at each asked precision and runtime: parameters (total and conditioning-only), latency per chunk at
 batch size 1 (whole policy and head without the shared observation encoder), peak inference memory
 of the head (the shared encoder excluded, as the paper does), the head's roofline, and in fp32 the
 training-step memory and time.
@@ -22,6 +22,10 @@ On the CPU the batch-1 latencies and the bandwidth are measured with one intra-o
 paper's sizes (``cpu``: the CPU presets; with a ``task`` their image recipe's camera size too). A
 variant the preset cannot build (the grid variants take no spatial-softmax pooling) is skipped with
 its reason; the ``preset`` column says which sizes a row measured.
+
+``runtimes`` (:mod:`vita_bench.policies.runtimes`) measures the whole chunk and the head as
+``compile`` or ``onnx`` graphs beside eager; the roofline ratio is then that runtime's head latency
+over the same roofline. A precision a runtime does not take is skipped with its reason.
 """
 
 from __future__ import annotations
@@ -48,8 +52,9 @@ from vita_bench.policies.base import PolicySpec
 from vita_bench.policies.config import PAPER_PRESET, build_config, canonical_preset
 from vita_bench.policies.precision import DTYPES, check_precision, convert_policy
 from vita_bench.policies.registry import discover, load_policy_class
+from vita_bench.policies.runtimes import ExportError, GraphEngine, check_runtime
 from vita_bench.progress import progress_bar
-from vita_bench.runspec import PRECISIONS
+from vita_bench.runspec import PRECISIONS, RUNTIMES
 from vita_bench.threads import compute_threads
 
 
@@ -96,6 +101,7 @@ class BenchOptions:
     device: str = "auto"
     preset: str | None = None
     precisions: tuple[str, ...] = ("fp32",)
+    runtimes: tuple[str, ...] = ("eager",)
     compile: bool = False
     calls: int = 50
     """Timed calls per latency figure (at most :data:`LATENCY_SECONDS` of them)."""
@@ -112,6 +118,8 @@ class BenchOptions:
         unknown = [p for p in self.precisions if p not in PRECISIONS]
         if unknown or not self.precisions:
             raise UsageError(f"bad precisions {self.precisions!r}; valid: {', '.join(PRECISIONS)}")
+        if not self.runtimes:
+            raise UsageError(f"no runtime given; valid: {', '.join(RUNTIMES)}")
 
 
 def bench_spec(options: BenchOptions) -> PolicySpec:
@@ -157,17 +165,19 @@ def compiled_head(policy, device: torch.device):
 
 
 def measure_inference(variant: Variant, spec: PolicySpec, device: torch.device, precision: str, compiled: bool,
-                      calls: int, preset: str | None = None) -> dict:
+                      calls: int, preset: str | None = None, runtime: str = "eager") -> dict:
     """One row's inference figures: parameters, latency, memory and the head's roofline."""
     policy = convert_policy(build_variant(variant, spec, device, preset), precision, device, allow_emulated=True)
     if compiled:
         compiled_head(policy, device)
     obs = random_batch(policy.spec, 1, device, with_actions=False, dtype=DTYPES[precision])
-    eff = measure_efficiency(policy, obs, device, calls, warmup=3, max_seconds=LATENCY_SECONDS)
+    engine = GraphEngine(policy, runtime, precision) if runtime != "eager" else None
+    eff = measure_efficiency(policy, obs, device, calls, warmup=3, max_seconds=LATENCY_SECONDS, engine=engine)
     bandwidth = copy_bandwidth(device)
     bound_ms = 1e3 * eff.head_bytes_read / bandwidth
     return {"variant": variant.label, "policy": variant.policy, "preset": canonical_preset(preset) or PAPER_PRESET,
-            "image": "x".join(map(str, policy.spec.image_shape[1:])), "precision": precision, "compiled": compiled,
+            "image": "x".join(map(str, policy.spec.image_shape[1:])), "precision": precision, "runtime": runtime,
+            "compiled": compiled,
             "features": variant.features, "params_m": eff.params_total / 1e6, "head_params_m": eff.params_head / 1e6,
             "cond_params_m": count_parameters(policy.conditioning_modules()) / 1e6,
             "latency_threads": eff.latency_threads, "latency_ms": eff.latency_ms_median,
@@ -234,56 +244,71 @@ def selected_variants(policies: tuple[str, ...]) -> list[Variant]:
 
 
 def add_ratios(table: pd.DataFrame) -> pd.DataFrame:
-    """Latency and memory relative to VITA with the same kind of features, precision and compilation."""
+    """Latency and memory relative to VITA with the same kind of features, precision, runtime and compilation."""
     table = table.copy()
     for kind, ref_label in (("vector", "VITA MLP"), ("grid", "VITA grid transformer"), ("tokens", "VITA MLP")):
-        for (precision, compiled), same in table.groupby(["precision", "compiled"]):
+        for (precision, runtime, compiled), same in table.groupby(["precision", "runtime", "compiled"]):
             ref = same[same.variant == ref_label]
             if ref.empty:
                 continue
-            rows = (table.features == kind) & (table.precision == precision) & (table.compiled == compiled)
+            rows = ((table.features == kind) & (table.precision == precision) & (table.runtime == runtime)
+                    & (table.compiled == compiled))
             table.loc[rows, "head_latency_x_vita"] = table.loc[rows, "head_latency_ms"] / ref.head_latency_ms.iloc[0]
             table.loc[rows, "infer_mem_x_vita"] = table.loc[rows, "infer_mem_mib"] / ref.infer_mem_mib.iloc[0]
     return table
 
 
 def measure_row(options: BenchOptions, variant: Variant, spec: PolicySpec, device: torch.device, precision: str,
-                compiled: bool, preset: str | None) -> dict:
-    """One row: inference figures, and in fp32 without compilation the training step's too."""
+                compiled: bool, preset: str | None, runtime: str = "eager") -> dict:
+    """One row: inference figures, and in fp32 eager without compilation the training step's too."""
     try:
-        row = measure_inference(variant, spec, device, precision, compiled, options.calls, preset)
-        if precision == "fp32" and not compiled:
+        row = measure_inference(variant, spec, device, precision, compiled, options.calls, preset, runtime)
+        if precision == "fp32" and runtime == "eager" and not compiled:
             with compute_threads(device):
                 row.update(measure_training(variant, spec, device, options.train_steps, options.batch_size, preset))
         return row
     except (UsageError, PluginError):
         raise
     except Exception as exc:  # a plugin can fail in any way while it is built or trained
-        raise PluginError(f"policy {variant.policy!r} raised in the bench ({variant.label}, {precision}): "
+        raise PluginError(f"policy {variant.policy!r} raised in the bench ({variant.label}, {precision}, {runtime}): "
                           f"{type(exc).__name__}: {exc}") from exc
 
 
 def run_bench(options: BenchOptions, say=print, progress: bool = True) -> pd.DataFrame:
-    """Every selected variant measured at every precision (and compiled, if asked): one row each."""
+    """Every selected variant measured at every precision and runtime (and compiled, if asked): one row each."""
     from vita_bench.policies.runner import resolve_device
 
     device = resolve_device(options.device)
     for precision in options.precisions:
         check_precision(precision, device, allow_emulated=True)
+    for runtime in options.runtimes:  # unknown, not installed or not for this device: refused before measuring
+        check_runtime(runtime, device)
+    combos, unfit = [], []
+    for precision in options.precisions:
+        for runtime in options.runtimes:
+            try:
+                check_runtime(runtime, device, precision)
+                combos.append((precision, runtime))
+            except UsageError as exc:
+                unfit.append(f"skipped {precision} with --runtime {runtime}: {str(exc).split('; ')[0]}")
+    if not combos:
+        raise UsageError(unfit[0])
     spec = bench_spec(options)
     variants = selected_variants(options.policies)
-    jobs = [(v, p, c) for v in variants for p in options.precisions
+    jobs = [(v, p, r, c) for v in variants for p, r in combos
             for c in ((False, True) if options.compile else (False,))]
     preset = canonical_preset(options.preset)
     for variant in variants:  # a preset a policy does not have is refused before any measuring
         build_config(load_policy_class(variant.policy).config_class, preset, dict(variant.overrides))
     rows, skipped = [], {}
     with progress_bar(total=len(jobs), desc="bench", unit="row", disable=not progress) as bar:
-        for variant, precision, compiled in jobs:
-            bar.set_postfix_str(f"{variant.label} {precision}{' compiled' if compiled else ''}")
+        for variant, precision, runtime, compiled in jobs:
+            bar.set_postfix_str(f"{variant.label} {precision} {runtime}{' compiled' if compiled else ''}")
             if variant.label not in skipped:
                 try:
-                    rows.append(measure_row(options, variant, spec, device, precision, compiled, preset))
+                    rows.append(measure_row(options, variant, spec, device, precision, compiled, preset, runtime))
+                except ExportError as exc:  # this runtime's row only; the variant's other rows are measured
+                    unfit.append(f"skipped {variant.label} {precision} with --runtime {runtime}: {exc}")
                 except UsageError as exc:
                     if preset is None:
                         raise
@@ -291,6 +316,10 @@ def run_bench(options: BenchOptions, say=print, progress: bool = True) -> pd.Dat
             bar.update()
     for label, reason in skipped.items():
         say(f"skipped {label}: it cannot be built with --preset {preset} ({reason})")
+    for line in unfit:
+        say(line)
+    if not rows and unfit:
+        raise UsageError(unfit[-1])
     if not rows:
         raise UsageError(f"no variant in --policies {','.join(options.policies) or 'all'} can be built with "
                          f"--preset {preset}")
@@ -310,7 +339,8 @@ def plot(table: pd.DataFrame, path: str) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4))
-    labels = table.variant + " " + table.precision + table.compiled.map({True: " compiled", False: ""})
+    labels = (table.variant + " " + table.precision + table.runtime.map(lambda r: "" if r == "eager" else f" {r}")
+              + table.compiled.map({True: " compiled", False: ""}))
     for ax, col, label in ((axes[0], "head_latency_ms", "head latency (ms / chunk, batch 1)"),
                            (axes[1], "infer_mem_mib", "peak inference memory of the head (MiB)")):
         ax.barh(labels, table[col], color=["tab:green" if p == "vita" else "tab:gray" for p in table.policy])

@@ -272,17 +272,21 @@ class Efficiency:
 
 @torch.no_grad()
 def measure_efficiency(policy, obs: dict[str, torch.Tensor], device: torch.device, calls: int = 100,
-                       warmup: int = 10, max_seconds: float | None = None) -> Efficiency:
+                       warmup: int = 10, max_seconds: float | None = None, engine=None) -> Efficiency:
     """Latency per chunk at batch size 1 (whole policy and head), peak inference memory, parameter
-    counts and the head's weight traffic. ``obs``: a batch-1 observation at the policy's dtype."""
+    counts and the head's weight traffic. ``obs``: a batch-1 observation at the policy's dtype.
+
+    ``engine`` (:class:`~vita_bench.policies.runtimes.GraphEngine`): the latencies are its whole and
+    head graphs'; memory, weight traffic and parameters stay the eager policy's (the same tensors)."""
     from vita_bench.errors import PluginError
 
     policy.eval()
     try:
         with latency_threads(device) as threads:
             features = policy.encode_observation(obs)
-            whole = measure_latency(lambda: policy.predict_chunk(obs), device, warmup, calls, max_seconds)
-            head = measure_latency(lambda: policy.predict_from_features(features), device, warmup, calls, max_seconds)
+            timed = engine or policy
+            whole = measure_latency(lambda: timed.predict_chunk(obs), device, warmup, calls, max_seconds)
+            head = measure_latency(lambda: timed.predict_from_features(features), device, warmup, calls, max_seconds)
         head_activations = peak_memory_bytes(lambda: policy.predict_from_features(features), device)
         whole_activations = peak_memory_bytes(lambda: policy.predict_chunk(obs), device)
         encoder = policy.encoder_modules()

@@ -20,6 +20,7 @@ from vita_bench.evaluation.rollout import run_episodes
 from vita_bench.leaderboard.schema import EpisodeRow, ResultRow
 from vita_bench.policies.precision import apply_precision, check_precision
 from vita_bench.policies.runner import PolicyRunner
+from vita_bench.policies.runtimes import ExportCache, apply_runtime, check_runtime
 from vita_bench.runspec import EvalProtocol
 from vita_bench.stats import wilson_interval
 from vita_bench.threads import compute_threads
@@ -41,8 +42,10 @@ def sample_observation(runner: PolicyRunner, batch_size: int = 1, seed: int = 0)
 
 
 def runner_efficiency(runner: PolicyRunner, calls: int = 100, warmup: int = 10) -> Efficiency:
-    """:func:`~vita_bench.evaluation.efficiency.measure_efficiency` of a runner's policy, at its precision."""
-    return measure_efficiency(runner.policy, sample_observation(runner), runner.device, calls, warmup)
+    """:func:`~vita_bench.evaluation.efficiency.measure_efficiency` of a runner's policy, at its precision
+    and runtime."""
+    return measure_efficiency(runner.policy, sample_observation(runner), runner.device, calls, warmup,
+                              engine=runner.engine)
 
 
 def versions() -> dict[str, str]:
@@ -81,14 +84,18 @@ def evaluate_checkpoint(
 ) -> EvalResult:
     """Evaluate a checkpoint file under ``protocol``: one results row and its episodes.
 
-    The rollouts and the latency and memory figures both run at ``protocol.precision``;
-    ``recorder`` (:class:`~vita_bench.evaluation.video.EpisodeVideos`) records rollout videos.
+    The rollouts and the latency figures both run at ``protocol.precision`` and ``protocol.runtime``
+    (an exported graph is cached beside the checkpoint); ``recorder``
+    (:class:`~vita_bench.evaluation.video.EpisodeVideos`) records rollout videos.
     """
     check_precision(protocol.precision, device)  # before loading anything
+    check_runtime(protocol.runtime, device, protocol.precision)
     checkpoint = Path(checkpoint)
     ckpt = Checkpoint.load(checkpoint)
     run = ckpt.run
+    sha256 = file_sha256(checkpoint)
     runner = apply_precision(ckpt.build_runner().to(device), protocol.precision)
+    runner = apply_runtime(runner, protocol.runtime, ExportCache.beside(checkpoint, sha256))
     spec = get_task(run.task)
     t0 = time.perf_counter()
     with compute_threads(device):
@@ -111,9 +118,9 @@ def evaluate_checkpoint(
         demo_episodes=run.demos.episodes if run.demos else None, demo_seed=run.demos.seed if run.demos else None,
         demo_store=(run.demos.store or "") if run.demos else "", origin=run.origin,
         protocol_id=protocol.protocol_id, eval_checkpoint=protocol.checkpoint, episodes=result.n,
-        eval_seed=protocol.eval_seed, precision=protocol.precision,
+        eval_seed=protocol.eval_seed, precision=protocol.precision, runtime=protocol.runtime,
         envs=min(num_envs, protocol.episodes), vectorization=vectorization, batch_inference=batch_inference,
-        checkpoint=str(checkpoint), checkpoint_sha256=file_sha256(checkpoint), checkpoint_step=ckpt.step,
+        checkpoint=str(checkpoint), checkpoint_sha256=sha256, checkpoint_step=ckpt.step,
         successes=successes, success_rate=successes / result.n, success_ci_low=low, success_ci_high=high,
         best_success_rate=ckpt.best_success, best_success_episodes=ckpt.best_episodes or None,
         best_success_step=ckpt.best_step,

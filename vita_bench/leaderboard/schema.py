@@ -48,6 +48,8 @@ class ResultRow:
     episodes: int
     eval_seed: int
     precision: str
+    runtime: str
+    """``eager``, ``compile`` or ``onnx`` (:mod:`vita_bench.policies.runtimes`)."""
     # how the rollouts ran (recorded; results do not depend on it)
     envs: int
     vectorization: str
@@ -115,5 +117,5 @@ EPISODE_COLUMNS = [f.name for f in dataclasses.fields(EpisodeRow)]
 RUN_COLUMNS = ["task", "policy", "variant", "obs_mode", "preset", "overrides", "steps", "batch_size",
                "demo_episodes", "demo_seed", "demo_store", "origin"]
 """The readable fields of ``config_id`` (every RunSpec field but the seed)."""
-PROTOCOL_COLUMNS = ["eval_checkpoint", "episodes", "eval_seed", "precision"]
+PROTOCOL_COLUMNS = ["eval_checkpoint", "episodes", "eval_seed", "precision", "runtime"]
 """The readable fields of ``protocol_id``."""

@@ -76,6 +76,9 @@ class PolicyRunner(nn.Module):
         """Set by :func:`vita_bench.policies.precision.apply_precision`."""
         self.input_dtype = torch.float32
         """The dtype observations are cast to at the policy boundary (bf16 under that precision)."""
+        self.runtime = "eager"
+        self.engine = None
+        """What computes chunks when not the eager policy (set by :func:`vita_bench.policies.runtimes.apply_runtime`)."""
 
     @property
     def camera_size(self) -> tuple[int, int] | None:
@@ -128,7 +131,7 @@ class PolicyRunner(nn.Module):
         batch_size = len(tensors["state"])
         try:
             with noise.row_streams(generators):
-                chunk = self.policy.predict_chunk(tensors)
+                chunk = (self.engine or self.policy).predict_chunk(tensors)
         except PluginError:
             raise
         except Exception as exc:

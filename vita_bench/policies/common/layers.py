@@ -17,6 +17,12 @@ def sinusoidal_embedding(t: torch.Tensor, dim: int) -> torch.Tensor:
     return torch.cat([angles.sin(), angles.cos()], dim=-1)
 
 
+def repeat_each_row(x: torch.Tensor, times: int) -> torch.Tensor:
+    """``x.repeat_interleave(times, dim=0)`` as expand + reshape (the same values), which ONNX
+    exports with a symbolic ``times``; ``repeat_interleave``'s export fails at run time then."""
+    return x.unsqueeze(1).expand(x.shape[0], times, *x.shape[1:]).reshape(-1, *x.shape[1:])
+
+
 class WindowConv1d(nn.Conv1d):
     """A Conv1d computed as one matrix product over its unfolded windows: the same parameters
     (state_dict keys included) and the same function.

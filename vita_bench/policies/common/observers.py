@@ -76,9 +76,10 @@ class ImageObserver(nn.Module):
         if not (self.training or self.eval_crop == "random"):
             top, left = (H - h) // 2, (W - w) // 2
             return image[..., top : top + h, left : left + w]
-        tops, lefts = noise.randint(H - h + 1, len(image)), noise.randint(W - w + 1, len(image))
+        rows = image.shape[0]  # not len(): that would fix the batch size of a traced graph
+        tops, lefts = noise.randint(H - h + 1, rows), noise.randint(W - w + 1, rows)
         if tops is not None:  # evaluation: each episode's crops come from its own stream
-            return crop_rows(image, torch.tensor(tops), torch.tensor(lefts), h, w)
+            return crop_rows(image, torch.as_tensor(tops), torch.as_tensor(lefts), h, w)
         if self.per_sample_crops and self.training:
             n = len(image)
             return crop_rows(image, torch.randint(0, H - h + 1, (n,)), torch.randint(0, W - w + 1, (n,)), h, w)

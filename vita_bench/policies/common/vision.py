@@ -86,6 +86,6 @@ def crop_rows(image: torch.Tensor, tops: torch.Tensor, lefts: torch.Tensor, h: i
     """Row i of (B, C, H, W) cropped to (h, w) at (tops[i], lefts[i]), in one gather."""
     rows = (tops.view(-1, 1) + torch.arange(h, device=image.device)).view(-1, 1, h, 1)
     cols = (lefts.view(-1, 1) + torch.arange(w, device=image.device)).view(-1, 1, 1, w)
-    batch = torch.arange(len(image), device=image.device).view(-1, 1, 1, 1)
+    batch = torch.arange(image.shape[0], device=image.device).view(-1, 1, 1, 1)
     channel = torch.arange(image.shape[1], device=image.device).view(1, -1, 1, 1)
     return image[batch, channel, rows, cols]

@@ -4,8 +4,10 @@ The observation features (the shared observer's [state | pooled ResNet] vector, 
 parameter count implies) and the step embedding form FiLM's global condition. Training: DDPM
 with 100 steps and the squared-cosine schedule, epsilon prediction, MSE. Sampling: 10 DDPM steps
 (timesteps 90, 80, ..., 0) with the predicted x0 clipped to [-1, 1], so states and actions are
-min-max normalized to [-1, 1]. The noise schedule and the sampler's update are diffusers'
-``DDPMScheduler``.
+min-max normalized to [-1, 1]. The noise schedule is diffusers' ``DDPMScheduler``; its update is
+:func:`ddpm_step`, the scheduler's ``step`` with the step noise passed in (drawn through
+:mod:`vita_bench.policies.noise`, the same numbers diffusers draws from the same generators), so
+an exported sampler takes that noise as graph inputs.
 """
 
 from __future__ import annotations
@@ -18,9 +20,35 @@ from vita_bench.errors import UsageError
 from vita_bench.policies import noise
 from vita_bench.policies.base import Policy, PolicySpec
 from vita_bench.policies.common.cache import WeightCache
+from vita_bench.policies.common.layers import repeat_each_row
 from vita_bench.policies.common.observers import make_observer
 from vita_bench.policies.common.unet import ConditionalUnet1d
 from vita_bench.policies.dp.configuration import DPConfig
+
+
+def ddpm_step(scheduler: DDPMScheduler, model_output: torch.Tensor, t: int, sample: torch.Tensor,
+              step_noise: torch.Tensor | None) -> torch.Tensor:
+    """``scheduler.step(model_output, t, sample).prev_sample`` (fixed-small variance, epsilon or
+    sample prediction) with ``step_noise`` as its variance noise (unused at t = 0); the same
+    operations in the same order, so the same numbers."""
+    prev_t = scheduler.previous_timestep(t)
+    alpha_prod_t = scheduler.alphas_cumprod[t]
+    alpha_prod_t_prev = scheduler.alphas_cumprod[prev_t] if prev_t >= 0 else scheduler.one
+    beta_prod_t, beta_prod_t_prev = 1 - alpha_prod_t, 1 - alpha_prod_t_prev
+    current_alpha_t = alpha_prod_t / alpha_prod_t_prev
+    current_beta_t = 1 - current_alpha_t
+    if scheduler.config.prediction_type == "epsilon":
+        x0 = (sample - beta_prod_t ** (0.5) * model_output) / alpha_prod_t ** (0.5)
+    else:
+        x0 = model_output
+    if scheduler.config.clip_sample:
+        x0 = x0.clamp(-scheduler.config.clip_sample_range, scheduler.config.clip_sample_range)
+    x0_coeff = (alpha_prod_t_prev ** (0.5) * current_beta_t) / beta_prod_t
+    sample_coeff = current_alpha_t ** (0.5) * beta_prod_t_prev / beta_prod_t
+    prev = x0_coeff * x0 + sample_coeff * sample
+    if t > 0:
+        prev = prev + (scheduler._get_variance(t) ** 0.5) * step_noise
+    return prev
 
 
 class DPPolicy(Policy):
@@ -59,13 +87,14 @@ class DPPolicy(Policy):
         K = len(timesteps)
         step_emb = self._step_embeddings(features.device, features.dtype)  # (K, E)
         # Every block's FiLM output for every step in one batched call per block.
-        films = self.unet.films(step_emb.repeat_interleave(B, dim=0), features.repeat(K, 1))
+        films = self.unet.films(repeat_each_row(step_emb, B), features.repeat(K, 1))
         films = [f.view(K, B, -1) for f in films]
-        x = noise.randn(B, self.spec.horizon, self.spec.action_dim, device=features.device, dtype=features.dtype)
-        generators = noise.row_generators(B)  # DDPM step noise per row (diffusers takes a list)
+        shape = (B, self.spec.horizon, self.spec.action_dim)
+        x = noise.randn(*shape, device=features.device, dtype=features.dtype)
         for k, t in enumerate(timesteps):
             out = self.unet.denoise(x, [f[k] for f in films])
-            x = self.scheduler.step(out, t, x, generator=generators).prev_sample
+            step_noise = noise.randn(*shape, device=features.device, dtype=out.dtype) if t > 0 else None
+            x = ddpm_step(self.scheduler, out, t, x, step_noise)
         return x
 
     def compute_loss(self, batch):

@@ -23,7 +23,7 @@ from vita_bench.errors import UsageError
 from vita_bench.policies import noise
 from vita_bench.policies.base import Policy, PolicySpec
 from vita_bench.policies.common.cache import WeightCache
-from vita_bench.policies.common.layers import TimeEmbedding
+from vita_bench.policies.common.layers import TimeEmbedding, repeat_each_row
 from vita_bench.policies.common.observers import make_observer
 from vita_bench.policies.common.transformer import AdaLNBlock, CrossAttnBlock, MLPAdaLNBlock, init_flow_weights
 from vita_bench.policies.common.unet import ConditionalUnet1d
@@ -151,7 +151,7 @@ class FMPolicy(Policy):
         K, B = self.config.euler_steps, features.shape[0]
         t_emb = self._time_grid(features.device, features.dtype)  # (K, H), fixed grid t_k = k / K
         cond = features.repeat(K, *([1] * (features.dim() - 1)))  # step-major: row k * B + b
-        per_step = split_steps(self.net.contexts(cond, t_emb.repeat_interleave(B, dim=0)), K)
+        per_step = split_steps(self.net.contexts(cond, repeat_each_row(t_emb, B)), K)
         z = noise.randn(B, self.spec.horizon, self.spec.action_dim, device=features.device, dtype=features.dtype)
         dt = 1.0 / K
         for k in range(K):
