@@ -70,12 +70,12 @@ def cmd_eval(args) -> int:
     from vita_bench.runspec import EvalProtocol
 
     kind = "file" if args.checkpoint else ("best" if args.best else "last")
-    protocol = EvalProtocol(episodes=args.episodes, eval_seed=args.eval_seed, checkpoint=kind, precision=args.precision,
-                            runtime=args.runtime)
     workspace = workspace_from_args(args)
     execution = execution_from_args(args)
     check_precision(args.precision, execution.device)  # before any training or rollout
     check_runtime(args.runtime, execution.device, args.precision)
+    protocol = EvalProtocol(episodes=args.episodes, eval_seed=args.eval_seed, checkpoint=kind, precision=args.precision,
+                            runtime=args.runtime)
     pipeline.check_results(workspace.results)  # refuse before the work if the store can't take the row
     videos = video_request_from_args(args)
     checkpoint, run = _checkpoint_to_evaluate(args, protocol, workspace, execution)
