@@ -26,14 +26,22 @@ from vita_bench.policies.common.unet import ConditionalUnet1d
 from vita_bench.policies.dp.configuration import DPConfig
 
 
+def ddpm_constants(scheduler: DDPMScheduler, t: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """The schedule's 0-d tensors one DDPM step at ``t`` uses: alpha-bar at t and at the previous
+    step, and the fixed-small variance. Looked up eagerly (diffusers finds the previous step with a
+    data-dependent search, which a traced graph cannot hold) and then constants of the step."""
+    prev_t = scheduler.previous_timestep(t)
+    alpha_prod_t_prev = scheduler.alphas_cumprod[prev_t] if prev_t >= 0 else scheduler.one
+    variance = scheduler._get_variance(t) if t > 0 else torch.zeros(())
+    return scheduler.alphas_cumprod[t], alpha_prod_t_prev, variance
+
+
 def ddpm_step(scheduler: DDPMScheduler, model_output: torch.Tensor, t: int, sample: torch.Tensor,
-              step_noise: torch.Tensor | None) -> torch.Tensor:
+              step_noise: torch.Tensor | None, constants: tuple | None = None) -> torch.Tensor:
     """``scheduler.step(model_output, t, sample).prev_sample`` (fixed-small variance, epsilon or
     sample prediction) with ``step_noise`` as its variance noise (unused at t = 0); the same
-    operations in the same order, so the same numbers."""
-    prev_t = scheduler.previous_timestep(t)
-    alpha_prod_t = scheduler.alphas_cumprod[t]
-    alpha_prod_t_prev = scheduler.alphas_cumprod[prev_t] if prev_t >= 0 else scheduler.one
+    operations in the same order, so the same numbers. ``constants``: :func:`ddpm_constants` of t."""
+    alpha_prod_t, alpha_prod_t_prev, variance = constants or ddpm_constants(scheduler, t)
     beta_prod_t, beta_prod_t_prev = 1 - alpha_prod_t, 1 - alpha_prod_t_prev
     current_alpha_t = alpha_prod_t / alpha_prod_t_prev
     current_beta_t = 1 - current_alpha_t
@@ -47,7 +55,7 @@ def ddpm_step(scheduler: DDPMScheduler, model_output: torch.Tensor, t: int, samp
     sample_coeff = current_alpha_t ** (0.5) * beta_prod_t_prev / beta_prod_t
     prev = x0_coeff * x0 + sample_coeff * sample
     if t > 0:
-        prev = prev + (scheduler._get_variance(t) ** 0.5) * step_noise
+        prev = prev + (variance ** 0.5) * step_noise
     return prev
 
 
@@ -72,6 +80,7 @@ class DPPolicy(Policy):
         )
         self.scheduler.set_timesteps(config.num_inference_steps)
         self._step_cache = WeightCache()
+        self._ddpm_constants = {t: ddpm_constants(self.scheduler, t) for t in self.scheduler.timesteps.tolist()}
 
     def conditioning_modules(self):
         return self.unet.film_modules()
@@ -94,7 +103,7 @@ class DPPolicy(Policy):
         for k, t in enumerate(timesteps):
             out = self.unet.denoise(x, [f[k] for f in films])
             step_noise = noise.randn(*shape, device=features.device, dtype=out.dtype) if t > 0 else None
-            x = ddpm_step(self.scheduler, out, t, x, step_noise)
+            x = ddpm_step(self.scheduler, out, t, x, step_noise, self._ddpm_constants[t])
         return x
 
     def compute_loss(self, batch):
