@@ -54,12 +54,32 @@ def _header(path: Path) -> list[str] | None:
         raise UsageError(f"results store {path} is unreadable ({type(exc).__name__}); it was left untouched") from exc
 
 
-def _check_schema(path: Path, columns: Sequence[str], kinds: dict, store: Path | None = None) -> None:
+ADDED_COLUMNS = {"runtime": "eager"}
+"""Columns added to the results schema since its first version, with the value an older row means:
+an older store is read as if it had them, and ``results repair`` rewrites it with them."""
+
+
+def _older_columns(columns: Sequence[str]) -> list[str]:
+    return [c for c in columns if c not in ADDED_COLUMNS]
+
+
+def _check_schema(path: Path, columns: Sequence[str], kinds: dict, store: Path | None = None,
+                  reading: bool = False) -> bool:
     """Refuse a file that exists and is not a store of ``columns`` holding whole rows only
-    (``store``: the results store it belongs to, named in the repair hint)."""
+    (``store``: the results store it belongs to, named in the repair hint). A store of an earlier
+    version (without :data:`ADDED_COLUMNS`) is accepted when ``reading``; True then."""
     header = _header(path)
     if header is None:
-        return
+        return False
+    older = _older_columns(columns)
+    if header == older and older != list(columns):
+        if not reading:
+            added = ", ".join(c for c in columns if c in ADDED_COLUMNS)
+            raise UsageError(f"{path} was written by an earlier vita-bench (no {added} column), so this version "
+                             f"does not append to it: `vita-bench results repair {store or path}` rewrites it in "
+                             "this version's columns (it was left untouched)")
+        check_body(path, older, {c: k for c, k in kinds.items() if c in older}, store or path)
+        return True
     if header != list(columns):
         missing = [c for c in columns if c not in header]
         what = f"lacks the columns {', '.join(missing[:4])}{' ...' if len(missing) > 4 else ''}" if missing \
@@ -67,6 +87,7 @@ def _check_schema(path: Path, columns: Sequence[str], kinds: dict, store: Path |
         raise UsageError(f"{path} is not a vita-bench results store of this version ({what}); it was left "
                          "untouched: give another --results file")
     check_body(path, columns, kinds, store or path)
+    return False
 
 
 def _check_pair(path: Path) -> None:
@@ -146,9 +167,12 @@ def read_results(path: str | Path) -> pd.DataFrame:
     path = Path(path)
     if not path.exists():
         raise UsageError(f"results store {path} does not exist; run `vita-bench eval` first")
-    _check_schema(path, RESULT_COLUMNS, RESULT_KINDS)  # reading needs no write access
+    older = _check_schema(path, RESULT_COLUMNS, RESULT_KINDS, reading=True)  # reading needs no write access
     try:
-        return pd.read_csv(path, dtype=dict.fromkeys(TEXT_COLUMNS, str))
+        frame = pd.read_csv(path, dtype=dict.fromkeys(TEXT_COLUMNS, str))
+        if older:
+            frame = frame.assign(**ADDED_COLUMNS)[RESULT_COLUMNS]
+        return frame
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
         raise UsageError(f"results store {path} is unreadable ({type(exc).__name__}); it was left untouched") from exc
 
@@ -173,6 +197,8 @@ class Repair:
     moved: int
     """Records moved out (cut or garbage lines), over both files."""
     side_files: list[Path]
+    upgraded: int = 0
+    """Files rewritten from an earlier version's columns."""
 
 
 def _side_file(path: Path) -> Path:
@@ -194,22 +220,37 @@ def repair(path: str | Path) -> Repair:
     files = ((path, RESULT_COLUMNS, RESULT_KINDS), (episodes_path(path), EPISODE_COLUMNS, EPISODE_KINDS))
     for target, columns, _ in files:  # a foreign file is refused before a lock file is put beside it
         header = _header(target)
-        if header is not None and header != list(columns):
+        if header is not None and header not in (list(columns), _older_columns(columns)):
             _check_schema(target, columns, {})  # the one "not a results store" line
     report = Repair(0, 0, [])
     with locked(path):
         for target, columns, kinds in files:
-            if _header(target) is None:
+            header = _header(target)
+            if header is None:
                 continue
-            found = scan(target.read_bytes(), columns, kinds)
+            found = scan(target.read_bytes(), header, {c: k for c, k in kinds.items() if c in header})
             report.kept += len(found.whole)
-            if not found.bad:
+            if not found.bad and header == list(columns):
                 continue
-            side = _side_file(target)
-            rejected = b"".join(bad.text for bad in found.bad)
-            atomic_write(side, lambda tmp, data=rejected: tmp.write_bytes(data))
-            body = (",".join(columns) + "\n").encode() + b"".join(found.whole)
+            if found.bad:
+                side = _side_file(target)
+                rejected = b"".join(bad.text for bad in found.bad)
+                atomic_write(side, lambda tmp, data=rejected: tmp.write_bytes(data))
+                report.moved += len(found.bad)
+                report.side_files.append(side)
+            rows = found.whole if header == list(columns) else _with_added_columns(found.whole, header, columns)
+            body = (",".join(columns) + "\n").encode() + b"".join(rows)
             atomic_write(target, lambda tmp, data=body: tmp.write_bytes(data))
-            report.moved += len(found.bad)
-            report.side_files.append(side)
+            report.upgraded += header != list(columns)
     return report
+
+
+def _with_added_columns(lines: Sequence[bytes], header: list[str], columns: Sequence[str]) -> list[bytes]:
+    """Whole rows of an older store, each field's text kept, with :data:`ADDED_COLUMNS` put in place."""
+    out = []
+    for line in lines:
+        values = dict(zip(header, next(csv.reader([line.decode("utf-8")]))))
+        text = io.StringIO()
+        csv.writer(text, lineterminator="\n").writerow([values.get(c, ADDED_COLUMNS.get(c, "")) for c in columns])
+        out.append(text.getvalue().encode())
+    return out
