@@ -84,7 +84,7 @@ def _rows(**columns) -> pd.DataFrame:
             "obs_mode": ["state"] * 3, "preset": ["cpu"] * 3, "overrides": [""] * 3, "steps": [10] * 3,
             "batch_size": [8] * 3, "demo_episodes": [10] * 3, "demo_seed": [0] * 3, "demo_store": [""] * 3,
             "origin": ["imitation"] * 3, "eval_checkpoint": ["last"] * 3, "episodes": [10] * 3,
-            "eval_seed": [0] * 3, "precision": ["fp32"] * 3, "seed": [0, 1, 2], "successes": [2, 4, 6],
+            "eval_seed": [0] * 3, "precision": ["fp32"] * 3, "runtime": ["eager"] * 3, "seed": [0, 1, 2], "successes": [2, 4, 6],
             "success_rate": [0.2, 0.4, 0.6], "best_success_rate": [0.5, 0.7, 0.9],
             "best_success_episodes": [10, 10, 10], "metric_name": [""] * 3, "metric_mean": [0.5] * 3,
             "latency_ms_median": [1.0] * 3, "head_latency_ms_median": [0.5] * 3, "peak_infer_mem_bytes": [1] * 3,

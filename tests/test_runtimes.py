@@ -228,8 +228,9 @@ class Plug(Policy):
     def predict_from_features(self, features):
         return self.net(features).view(-1, self.spec.horizon, self.spec.action_dim)
 
-    def compute_loss(self, batch):
-        raise NotImplementedError
+    def compute_loss(self, batch):  # the bench times one training step of the fp32 eager row
+        loss = sum(p.square().sum() for p in self.net.parameters())
+        return loss, {}
 
 
 @needs_onnx
@@ -238,6 +239,8 @@ def test_bench_gives_a_row_per_runtime_and_skips_what_a_runtime_does_not_take(tm
     monkeypatch.setattr(bench, "discover", lambda: entries)
     monkeypatch.setattr(bench, "load_policy_class", lambda name: entries[name].policy_class)
     monkeypatch.setattr(efficiency, "COPY_BUFFER_BYTES", 4 * 2**20)
+    monkeypatch.setattr(bench, "last_level_cache_bytes", lambda device: None)  # so a roofline is computed,
+    monkeypatch.setattr(bench, "operator_seconds", lambda device: 1e-9)  # not blanked as cache- or dispatch-bound
     efficiency.copy_bandwidth.cache_clear()
     out = tmp_path / "bench.csv"
     assert main(["bench", "--policies", "plug", "--precision", "fp32,int8", "--runtime", "eager,onnx",

@@ -44,6 +44,7 @@ def fake_ray() -> types.ModuleType:
     ray.wait = lambda refs, num_returns=1: ([refs[0].run()], refs[1:])
     ray.cancel = lambda ref, force=False: None
     ray.get_gpu_ids = lambda: []
+    ray.nodes = lambda: [{"Alive": True, "Resources": {"CPU": 64.0}}]  # one node that can run any CPU job
 
     def get(ref):
         if ref.run().error is not None:

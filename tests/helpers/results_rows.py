@@ -19,7 +19,7 @@ def result_row(run_id: str, successes: int, episodes: int = 50, *, config_id: st
     row.update(row_id=row_id or f"{run_id}ee", time=time, run_id=run_id, config_id=config_id, task=task,
                policy=policy, variant="mlp", obs_mode="state", preset="cpu", seed=seed, steps=steps, batch_size=8,
                demo_episodes=10, demo_seed=0, origin="imitation", protocol_id=protocol_id, eval_checkpoint="last",
-               episodes=episodes, eval_seed=0, precision="fp32", envs=1, vectorization="sync",
+               episodes=episodes, eval_seed=0, precision="fp32", runtime="eager", envs=1, vectorization="sync",
                batch_inference=True, checkpoint="last.pt", checkpoint_sha256="0" * 16, checkpoint_step=steps,
                successes=successes, success_rate=successes / episodes, success_ci_low=low, success_ci_high=high,
                metric_name="coverage", metric_mean=0.5, mean_episode_length=100.0, rollout_seconds=1.0,
@@ -32,4 +32,5 @@ def result_row(run_id: str, successes: int, episodes: int = 50, *, config_id: st
 
 def write_store(path: Path, rows: list[dict]) -> Path:
     """``rows`` appended to a new results store at ``path``."""
-    return append_rows(path, rows)
+    append_rows(path, rows)
+    return path
