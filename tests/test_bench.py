@@ -5,11 +5,12 @@ import dataclasses
 import pandas as pd
 import pytest
 from helpers.cli import one_error_line
+from helpers.plug_policy import Plug
 from torch import nn
 
 from vita_bench.cli import main
 from vita_bench.evaluation import bench, efficiency
-from vita_bench.policies import Policy, PolicyConfig
+from vita_bench.policies import Policy
 from vita_bench.policies.registry import PolicyEntry
 
 TINY = {
@@ -56,31 +57,6 @@ def test_bench_runs_every_variant_on_tiny_sizes(tmp_path, monkeypatch, capsys):
     vita = table[table.variant == "VITA MLP"].iloc[0]
     assert vita.head_mib_read > vita.infer_mem_mib - vita.infer_act_mib
     assert "FM U-Net+FiLM" in capsys.readouterr().out
-
-
-class PlugConfig(PolicyConfig):
-    pass
-
-
-class Plug(Policy):
-    """A plugin-style policy: an MLP from the state to the chunk."""
-
-    name = "plug"
-    config_class = dataclasses.dataclass(PlugConfig)
-
-    def __init__(self, config, spec):
-        super().__init__(config, spec)
-        self.net = nn.Sequential(nn.Linear(spec.state_dim, 64), nn.ReLU(), nn.Linear(64, spec.horizon * spec.action_dim))
-
-    def encode_observation(self, obs):
-        return obs["state"]
-
-    def predict_from_features(self, features):
-        return self.net(features).view(-1, self.spec.horizon, self.spec.action_dim)
-
-    def compute_loss(self, batch):
-        loss = (self.predict_chunk(batch).float() - batch["action"]).pow(2).mean()
-        return loss, {}
 
 
 def test_bench_takes_any_registered_policy_and_rows_per_precision(tmp_path, monkeypatch):

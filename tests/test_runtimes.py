@@ -18,6 +18,7 @@ import pandas as pd
 import pytest
 import torch
 from helpers.cli import one_error_line
+from helpers.plug_policy import Plug
 from helpers.policy import IMAGE_SPEC, STATE_SPEC
 
 import vita_bench
@@ -27,7 +28,6 @@ from vita_bench.evaluation import bench, efficiency
 from vita_bench.policies import noise
 from vita_bench.policies.act import ACTConfig, ACTPolicy
 from vita_bench.policies.base import Policy
-from vita_bench.policies.config import PolicyConfig
 from vita_bench.policies.dp import DPConfig, DPPolicy
 from vita_bench.policies.dp.modeling import ddpm_step
 from vita_bench.policies.fm import FMConfig, FMPolicy
@@ -205,32 +205,6 @@ def test_onnx_export_is_cached_beside_the_checkpoint_and_rebuilt_when_it_changes
     assert rebuilt.runner.engine.reused == {"whole": False}
     (new_graph,) = (tmp_path / "run" / "exports").glob("last.whole.*.onnx")
     assert new_graph != graph and not graph.exists()
-
-
-class PlugConfig(PolicyConfig):
-    pass
-
-
-class Plug(Policy):
-    """A plugin-style policy (an MLP from the state to the chunk) for the bench's runtime rows."""
-
-    name = "plug"
-    config_class = dataclasses.dataclass(PlugConfig)
-
-    def __init__(self, config, spec):
-        super().__init__(config, spec)
-        self.net = torch.nn.Sequential(torch.nn.Linear(spec.state_dim, 64), torch.nn.ReLU(),
-                                       torch.nn.Linear(64, spec.horizon * spec.action_dim))
-
-    def encode_observation(self, obs):
-        return obs["state"]
-
-    def predict_from_features(self, features):
-        return self.net(features).view(-1, self.spec.horizon, self.spec.action_dim)
-
-    def compute_loss(self, batch):  # the bench times one training step of the fp32 eager row
-        loss = sum(p.square().sum() for p in self.net.parameters())
-        return loss, {}
 
 
 @needs_onnx
