@@ -111,8 +111,8 @@ def cmd_eval(args) -> int:
         if videos is not None:
             from vita_bench.evaluation.video import EpisodeVideos, check_video_space
 
-            # the task of a --checkpoint file is known only now, still before the rollouts
-            check_video_space(run.task, videos, workspace.results.parent, min(execution.envs, args.episodes))
+            if args.task is None:  # the task of a --checkpoint file is known only now, still before the rollouts
+                check_video_space(run.task, videos, workspace.results.parent, min(execution.envs, args.episodes))
             recorder = EpisodeVideos(run.task, videos, stack.enter_context(video_staging(workspace.results)))
         result = pipeline.evaluate(checkpoint, protocol, execution, recorder)
         path, outputs = pipeline.record(result, workspace.results, recorder.finish() if recorder else [])
