@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import pytest
 
 from vita_bench.errors import PluginError
-from vita_bench.policies import registry
+from vita_bench.policies import cards, registry
 
 BUILTINS = {
     "vita": "vita_bench.policies.vita:VITAPolicy",
@@ -23,16 +23,11 @@ def entry_point(name: str, value: str, dist: str) -> EntryPoint:
 
 @pytest.fixture
 def declare(monkeypatch):
-    """Make ``entry_points(group=...)`` return the given (name, value, distribution) triples, in order."""
+    """Declare the given (name, value, distribution) triples, in order, to discovery and the card cache alike."""
 
     def set_entry_points(*triples):
         eps = [entry_point(*t) for t in triples]
-
-        def fake(**kwargs):
-            assert kwargs == {"group": registry.GROUP}
-            return eps
-
-        monkeypatch.setattr(registry, "entry_points", fake)
+        monkeypatch.setattr(cards, "declared_entry_points", lambda: eps)
 
     return set_entry_points
 

@@ -23,8 +23,13 @@ from pathlib import Path
 from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write
 
-GROUP = "vita_bench.policies"  # the registry's group; repeated here so this module stays torch-free
+GROUP = "vita_bench.policies"
 CARD_FORMAT = 1
+
+
+def declared_entry_points() -> list:
+    """The group's entry points: what discovery loads and the cards' fingerprint hashes, read in one place."""
+    return list(entry_points(group=GROUP))
 
 
 @dataclass(frozen=True)
@@ -58,7 +63,7 @@ def fingerprint() -> str:
     """Changes whenever what loading the policies would show can have changed."""
     parts: list[str] = [sys.version, str(CARD_FORMAT)]
     packages = set()
-    for ep in sorted(entry_points(group=GROUP), key=lambda e: (e.name, e.value)):
+    for ep in sorted(declared_entry_points(), key=lambda e: (e.name, e.value)):
         dist = getattr(ep, "dist", None)
         parts.append(f"{ep.name}={ep.value} {getattr(dist, 'name', '?')} {getattr(dist, 'version', '?')}")
         packages.add(ep.value.split(":")[0].split(".")[0])

@@ -14,12 +14,12 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
-from importlib.metadata import entry_points
 
 from vita_bench.errors import PluginError, UsageError
 from vita_bench.policies.base import Policy
+from vita_bench.policies import cards
 
-GROUP = "vita_bench.policies"
+GROUP = cards.GROUP
 BUILTIN_DISTRIBUTION = "vita-bench"
 
 
@@ -58,7 +58,7 @@ def discover() -> dict[str, PolicyEntry]:
     plugin is recorded, unloaded, under ``name@distribution``.
     """
     declared = []
-    for ep in entry_points(group=GROUP):
+    for ep in cards.declared_entry_points():
         dist = getattr(ep, "dist", None)
         dist_name = getattr(dist, "name", None) or "?"
         declared.append((ep, dist_name, _normalized(dist_name) == BUILTIN_DISTRIBUTION))
