@@ -8,7 +8,7 @@ from types import SimpleNamespace
 import pytest
 
 from vita_bench.errors import PluginError
-from vita_bench.policies import cards, registry
+from vita_bench.policies import group, registry
 
 BUILTINS = {
     "vita": "vita_bench.policies.vita:VITAPolicy",
@@ -27,7 +27,7 @@ def declare(monkeypatch):
 
     def set_entry_points(*triples):
         eps = [entry_point(*t) for t in triples]
-        monkeypatch.setattr(cards, "declared_entry_points", lambda: eps)
+        monkeypatch.setattr(group, "declared", lambda: eps)
 
     return set_entry_points
 

@@ -15,6 +15,7 @@ from vita_bench.cli import main
 from vita_bench.errors import UsageError
 from vita_bench.leaderboard.results import read_results
 from vita_bench.sweep import SweepSpec, expand, load_sweep_file, parse_grid, parse_seeds
+from vita_bench.sweep.cluster import RAY_TOKEN_SETTINGS, local_instance_token
 from vita_bench.sweep.grid import sweep_id
 
 TINY_SET = [TINY[i + 1] for i, flag in enumerate(TINY) if flag == "--set"]
@@ -87,13 +88,36 @@ def test_sweep_without_tasks_is_one_error_line(workdir, capsys):
 
 
 @pytest.fixture(scope="module")
-def local_ray():
+def local_ray(tmp_path_factory):
     """A local Ray instance for this module's Ray tests (marked ``xdist_group("local_ray")``, so one
-    worker starts it once); Ray picks its own free ports and session directory besides."""
+    worker starts it once), started as a sweep starts one, under a home folder of its own; Ray picks
+    its own free ports and session directory besides. Yields that home folder."""
     ray = pytest.importorskip("ray")
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
-    yield
+    from vita_bench.sweep.driver import _start_ray
+
+    home = tmp_path_factory.mktemp("home")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("HOME", str(home))
+        assert _start_ray(None, cpus=2)
+    yield home
     ray.shutdown()
+
+
+@pytest.mark.xdist_group("local_ray")
+def test_a_local_instance_writes_no_token_file_in_home(local_ray, monkeypatch):
+    import ray
+
+    assert ray.get(ray.remote(lambda: 1 + 1).remote()) == 2  # its workers authenticate without the file
+    assert not (local_ray / ".ray").exists()
+    for name in RAY_TOKEN_SETTINGS:
+        monkeypatch.delenv(name, raising=False)
+    with local_instance_token():
+        token = os.environ["RAY_AUTH_TOKEN"]
+        assert len(token) == 64
+    assert "RAY_AUTH_TOKEN" not in os.environ
+    monkeypatch.setenv("RAY_AUTH_MODE", "disabled")  # a user's own choice is kept
+    with local_instance_token():
+        assert "RAY_AUTH_TOKEN" not in os.environ
 
 
 def _sweep_flags(store, *extra: str) -> list[str]:

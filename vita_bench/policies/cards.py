@@ -17,19 +17,13 @@ import json
 import os
 import sys
 from dataclasses import asdict, dataclass
-from importlib.metadata import entry_points
 from pathlib import Path
 
 from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write
+from vita_bench.policies import group
 
-GROUP = "vita_bench.policies"
 CARD_FORMAT = 1
-
-
-def declared_entry_points() -> list:
-    """The group's entry points: what discovery loads and the cards' fingerprint hashes, read in one place."""
-    return list(entry_points(group=GROUP))
 
 
 @dataclass(frozen=True)
@@ -63,7 +57,7 @@ def fingerprint() -> str:
     """Changes whenever what loading the policies would show can have changed."""
     parts: list[str] = [sys.version, str(CARD_FORMAT)]
     packages = set()
-    for ep in sorted(declared_entry_points(), key=lambda e: (e.name, e.value)):
+    for ep in sorted(group.declared(), key=lambda e: (e.name, e.value)):
         dist = getattr(ep, "dist", None)
         parts.append(f"{ep.name}={ep.value} {getattr(dist, 'name', '?')} {getattr(dist, 'version', '?')}")
         packages.add(ep.value.split(":")[0].split(".")[0])

@@ -16,10 +16,10 @@ import re
 from dataclasses import dataclass
 
 from vita_bench.errors import PluginError, UsageError
+from vita_bench.policies import group
 from vita_bench.policies.base import Policy
-from vita_bench.policies import cards
 
-GROUP = cards.GROUP
+GROUP = group.GROUP
 BUILTIN_DISTRIBUTION = "vita-bench"
 
 
@@ -58,7 +58,7 @@ def discover() -> dict[str, PolicyEntry]:
     plugin is recorded, unloaded, under ``name@distribution``.
     """
     declared = []
-    for ep in cards.declared_entry_points():
+    for ep in group.declared():
         dist = getattr(ep, "dist", None)
         dist_name = getattr(dist, "name", None) or "?"
         declared.append((ep, dist_name, _normalized(dist_name) == BUILTIN_DISTRIBUTION))

@@ -3,16 +3,40 @@
 Without these checks ``--address HOST:PORT`` with nothing there retried forever (Ray's warnings only),
 and a job asking for more than any node has (``--gpus-per-job 1`` on a machine without a GPU) waited
 forever as an infeasible request. Both are one line and exit 2, within :data:`CONNECT_TIMEOUT_S`.
+
+A local instance started for one sweep gets a token of its own (:func:`local_instance_token`): Ray
+would otherwise create ``~/.ray/auth_token``, a file outside every path the user gave.
 """
 
 from __future__ import annotations
 
+import contextlib
+import os
+import secrets
 import socket
+from collections.abc import Iterator
 
 from vita_bench.errors import UsageError
 
 CONNECT_TIMEOUT_S = 10.0
 """How long the cluster's address may take to accept a connection."""
+
+RAY_TOKEN_SETTINGS = ("RAY_AUTH_TOKEN", "RAY_AUTH_TOKEN_PATH", "RAY_AUTH_MODE")
+"""The environment through which a user chooses Ray's authentication; any of them set is left alone."""
+
+
+@contextlib.contextmanager
+def local_instance_token() -> Iterator[None]:
+    """While a local instance starts, hand Ray a fresh token through the environment, which its raylet and
+    workers inherit, so that it writes no token file; the environment is restored afterwards."""
+    if any(os.environ.get(name) for name in RAY_TOKEN_SETTINGS):
+        yield
+        return
+    os.environ["RAY_AUTH_TOKEN"] = secrets.token_hex(32)
+    try:
+        yield
+    finally:
+        os.environ.pop("RAY_AUTH_TOKEN", None)
 
 
 def host_and_port(address: str) -> tuple[str, int] | None:

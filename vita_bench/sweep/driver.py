@@ -34,7 +34,7 @@ from vita_bench.evaluation.eval_info import save_eval_info_text
 from vita_bench.fileio import atomic_write
 from vita_bench.leaderboard.results import append_rows, check_store, done_keys, row_of
 from vita_bench.progress import progress_bar
-from vita_bench.sweep.cluster import check_feasible, check_reachable
+from vita_bench.sweep.cluster import check_feasible, check_reachable, local_instance_token
 from vita_bench.sweep.grid import Job, sweep_id
 from vita_bench.sweep.job import PRIVATE_STORE, JobOutcome
 from vita_bench.workspace import Workspace
@@ -136,7 +136,8 @@ def _start_ray(address: str | None, cpus: float, gpus: float = 0.0) -> bool:
         if address:
             ray.init(address=address, log_to_driver=False)
         else:
-            ray.init(num_cpus=max(os.cpu_count() or 1, int(cpus)), include_dashboard=False, log_to_driver=False)
+            with local_instance_token():
+                ray.init(num_cpus=max(os.cpu_count() or 1, int(cpus)), include_dashboard=False, log_to_driver=False)
     except (ConnectionError, RuntimeError, ValueError) as exc:
         raise UsageError(f"cannot start or reach Ray{f' at {address}' if address else ''}: "
                          f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from exc
