@@ -143,7 +143,7 @@ def test_bench_flags_head_slower_than_whole_and_blanks_a_dispatch_bound_roofline
 
 
 def test_a_plugin_row_is_compared_with_vitas_mlp_head():
-    row = {"precision": "fp32", "runtime": "eager", "compiled": False, "infer_mem_mib": 2.0}
+    row = {"precision": "fp32", "runtime": "eager", "infer_mem_mib": 2.0}
     table = pd.DataFrame([{**row, "variant": "VITA MLP", "features": "vector", "head_latency_ms": 0.5},
                           {**row, "variant": "plug", "features": "plugin", "head_latency_ms": 1.5},
                           {**row, "variant": "plug", "features": "plugin", "head_latency_ms": 1.0, "precision": "bf16"}])

@@ -91,16 +91,18 @@ def test_sweep_without_tasks_is_one_error_line(workdir, capsys):
 def local_ray(tmp_path_factory):
     """A local Ray instance for this module's Ray tests (marked ``xdist_group("local_ray")``, so one
     worker starts it once), started as a sweep starts one, under a home folder of its own; Ray picks
-    its own free ports and session directory besides. Yields that home folder."""
+    its own free ports and session directory besides. Its token stays in the environment while it
+    runs, for the tests' sweep processes that connect to it. Yields that home folder."""
     ray = pytest.importorskip("ray")
     from vita_bench.sweep.driver import _start_ray
 
     home = tmp_path_factory.mktemp("home")
-    with pytest.MonkeyPatch.context() as patch:
-        patch.setenv("HOME", str(home))
-        assert _start_ray(None, cpus=2)
-    yield home
-    ray.shutdown()
+    with local_instance_token():
+        with pytest.MonkeyPatch.context() as patch:
+            patch.setenv("HOME", str(home))
+            assert _start_ray(None, cpus=2)
+        yield home
+        ray.shutdown()
 
 
 @pytest.mark.xdist_group("local_ray")
@@ -109,7 +111,7 @@ def test_a_local_instance_writes_no_token_file_in_home(local_ray, monkeypatch):
 
     assert ray.get(ray.remote(lambda: 1 + 1).remote()) == 2  # its workers authenticate without the file
     assert not (local_ray / ".ray").exists()
-    for name in RAY_TOKEN_SETTINGS:
+    for name in RAY_TOKEN_SETTINGS:  # as for a sweep that starts its own instance
         monkeypatch.delenv(name, raising=False)
     with local_instance_token():
         token = os.environ["RAY_AUTH_TOKEN"]

@@ -10,7 +10,7 @@ from vita_bench.errors import UsageError
 
 LATENCY_SECONDS = 3.0
 """Shown in ``--calls``' help; the same budget as :data:`vita_bench.evaluation.bench.LATENCY_SECONDS`."""
-COLUMNS = ["variant", "preset", "image", "precision", "runtime", "compiled", "params_m", "cond_params_m", "latency_ms",
+COLUMNS = ["variant", "preset", "image", "precision", "runtime", "params_m", "cond_params_m", "latency_ms",
            "head_latency_ms", "head_latency_p90_ms", "head_over_whole", "infer_mem_mib", "head_mib_read", "roofline_ms",
            "roofline_x",
            "train_mem_mib", "train_step_ms", "head_latency_x_vita", "infer_mem_x_vita"]
@@ -38,8 +38,6 @@ def add_arguments(p) -> None:
     p.add_argument("--runtime", type=name_list, default=("eager",),
                    help="eager, compile, onnx or a comma-separated list: one row per variant, precision and "
                         "runtime, each runtime's latency and roofline ratio (default eager; see docs/cli.md)")
-    p.add_argument("--compile", action="store_true",
-                   help="also measure each head under torch.compile (reduce-overhead mode on CUDA)")
     p.add_argument("--calls", type=positive_int, default=50,
                    help=f"timed calls per latency figure, at most {LATENCY_SECONDS:g} s of them (default 50)")
     p.add_argument("--train-steps", type=positive_int, default=2, help="timed fp32 training steps (default 2)")
@@ -66,7 +64,7 @@ def options_from_args(args):
 
     return BenchOptions(task=args.task, action_dim=args.action_dim, state_dim=args.state_dim,
                         image_size=args.image_size, policies=policy_names(args.policies), device=args.device,
-                        preset=args.preset, precisions=args.precision, runtimes=args.runtime, compile=args.compile,
+                        preset=args.preset, precisions=args.precision, runtimes=args.runtime,
                         calls=args.calls, train_steps=args.train_steps, batch_size=args.batch_size)
 
 

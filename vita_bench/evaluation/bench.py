@@ -115,7 +115,6 @@ class BenchOptions:
     preset: str | None = None
     precisions: tuple[str, ...] = ("fp32",)
     runtimes: tuple[str, ...] = ("eager",)
-    compile: bool = False
     calls: int = 50
     """Timed calls per latency figure (at most :data:`LATENCY_SECONDS` of them)."""
     train_steps: int = 2
@@ -170,19 +169,10 @@ def build_variant(variant: Variant, spec: PolicySpec, device: torch.device, pres
     return policy_class(config, spec).to(device)
 
 
-def compiled_head(policy, device: torch.device):
-    """``policy.predict_from_features`` under torch.compile (CUDA graphs on CUDA), set on the instance."""
-    mode = "reduce-overhead" if device.type == "cuda" else None
-    policy.predict_from_features = torch.compile(policy.predict_from_features, mode=mode, dynamic=False)
-    return policy
-
-
-def measure_inference(variant: Variant, spec: PolicySpec, device: torch.device, precision: str, compiled: bool,
+def measure_inference(variant: Variant, spec: PolicySpec, device: torch.device, precision: str,
                       calls: int, preset: str | None = None, runtime: str = "eager") -> dict:
     """One row's inference figures: parameters, latency, memory and the head's roofline."""
     policy = convert_policy(build_variant(variant, spec, device, preset), precision, device, allow_emulated=True)
-    if compiled:
-        compiled_head(policy, device)
     obs = random_batch(policy.spec, 1, device, with_actions=False, dtype=DTYPES[precision])
     engine = GraphEngine(policy, runtime, precision) if runtime != "eager" else None
     eff = measure_efficiency(policy, obs, device, calls, warmup=3, max_seconds=LATENCY_SECONDS, engine=engine)
@@ -201,7 +191,6 @@ def measure_inference(variant: Variant, spec: PolicySpec, device: torch.device, 
         roofline_x = float("nan")
     return {"variant": variant.label, "policy": variant.policy, "preset": canonical_preset(preset) or PAPER_PRESET,
             "image": "x".join(map(str, policy.spec.image_shape[1:])), "precision": precision, "runtime": runtime,
-            "compiled": compiled,
             "features": variant.features, "params_m": eff.params_total / 1e6, "head_params_m": eff.params_head / 1e6,
             "cond_params_m": count_parameters(policy.conditioning_modules()) / 1e6,
             "latency_threads": eff.latency_threads, "latency_ms": eff.latency_ms_median,
@@ -278,8 +267,8 @@ def _runtime_label(runtime: str) -> str:
 
 
 def add_ratios(table: pd.DataFrame) -> pd.DataFrame:
-    """Latency and memory relative to VITA with the same kind of features, precision, runtime and
-    compilation; where the table has no such VITA row the ratios are blank and ``ratio_note`` says why."""
+    """Latency and memory relative to VITA with the same kind of features, precision and runtime;
+    where the table has no such VITA row the ratios are blank and ``ratio_note`` says why."""
     table = table.copy()
     table["head_latency_x_vita"] = float("nan")
     table["infer_mem_x_vita"] = float("nan")
@@ -287,10 +276,9 @@ def add_ratios(table: pd.DataFrame) -> pd.DataFrame:
     for index, row in table.iterrows():
         ref_label = RATIO_REFERENCES[row.features]
         ref = table[(table.variant == ref_label) & (table.precision == row.precision)
-                    & (table.runtime == row.runtime) & (table.compiled == row.compiled)]
+                    & (table.runtime == row.runtime)]
         if ref.empty:
-            table.loc[index, "ratio_note"] = (f"no {ref_label} row at {row.precision}{_runtime_label(row.runtime)}"
-                                              f"{' compiled' if row.compiled else ''} in this table "
+            table.loc[index, "ratio_note"] = (f"no {ref_label} row at {row.precision}{_runtime_label(row.runtime)} in this table "
                                               "(add vita to --policies)")
             continue
         table.loc[index, "head_latency_x_vita"] = row.head_latency_ms / ref.head_latency_ms.iloc[0]
@@ -302,7 +290,7 @@ def table_notes(table: pd.DataFrame) -> list[str]:
     """One line per kind of blank or doubtful figure in a bench table: a head slower than its whole
     policy (``head_over_whole``: the machine was busy, a latency is noise), blank ratios and rooflines."""
     def name(row) -> str:
-        return f"{row.variant} {row.precision}{_runtime_label(row.runtime)}{' compiled' if row.compiled else ''}"
+        return f"{row.variant} {row.precision}{_runtime_label(row.runtime)}"
 
     notes = []
     slow = table[table.head_over_whole]
@@ -317,11 +305,11 @@ def table_notes(table: pd.DataFrame) -> list[str]:
 
 
 def measure_row(options: BenchOptions, variant: Variant, spec: PolicySpec, device: torch.device, precision: str,
-                compiled: bool, preset: str | None, runtime: str = "eager") -> dict:
-    """One row: inference figures, and in fp32 eager without compilation the training step's too."""
+                preset: str | None, runtime: str = "eager") -> dict:
+    """One row: inference figures, and in fp32 eager the training step's too."""
     try:
-        row = measure_inference(variant, spec, device, precision, compiled, options.calls, preset, runtime)
-        if precision == "fp32" and runtime == "eager" and not compiled:
+        row = measure_inference(variant, spec, device, precision, options.calls, preset, runtime)
+        if precision == "fp32" and runtime == "eager":
             with compute_threads(device):
                 row.update(measure_training(variant, spec, device, options.train_steps, options.batch_size, preset))
         return row
@@ -333,7 +321,7 @@ def measure_row(options: BenchOptions, variant: Variant, spec: PolicySpec, devic
 
 
 def run_bench(options: BenchOptions, say=print, progress: bool = True) -> pd.DataFrame:
-    """Every selected variant measured at every precision and runtime (and compiled, if asked): one row each."""
+    """Every selected variant measured at every precision and runtime: one row each."""
     from vita_bench.policies.runner import resolve_device
 
     device = resolve_device(options.device)
@@ -353,18 +341,17 @@ def run_bench(options: BenchOptions, say=print, progress: bool = True) -> pd.Dat
         raise UsageError(unfit[0])
     spec = bench_spec(options)
     variants = selected_variants(options.policies)
-    jobs = [(v, p, r, c) for v in variants for p, r in combos
-            for c in ((False, True) if options.compile else (False,))]
+    jobs = [(v, p, r) for v in variants for p, r in combos]
     preset = canonical_preset(options.preset)
     for variant in variants:  # a preset a policy does not have is refused before any measuring
         build_config(load_policy_class(variant.policy).config_class, preset, dict(variant.overrides))
     rows, skipped = [], {}
     with progress_bar(total=len(jobs), desc="bench", unit="row", disable=not progress) as bar:
-        for variant, precision, runtime, compiled in jobs:
-            bar.set_postfix_str(f"{variant.label} {precision} {runtime}{' compiled' if compiled else ''}")
+        for variant, precision, runtime in jobs:
+            bar.set_postfix_str(f"{variant.label} {precision} {runtime}")
             if variant.label not in skipped:
                 try:
-                    rows.append(measure_row(options, variant, spec, device, precision, compiled, preset, runtime))
+                    rows.append(measure_row(options, variant, spec, device, precision, preset, runtime))
                 except ExportError as exc:  # this runtime's row only; the variant's other rows are measured
                     unfit.append(f"skipped {variant.label} {precision} with --runtime {runtime}: {exc}")
                 except UsageError as exc:
@@ -397,8 +384,7 @@ def plot(table: pd.DataFrame, path: str) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, 2, figsize=(12, 4))
-    labels = (table.variant + " " + table.precision + table.runtime.map(lambda r: "" if r == "eager" else f" {r}")
-              + table.compiled.map({True: " compiled", False: ""}))
+    labels = table.variant + " " + table.precision + table.runtime.map(lambda r: "" if r == "eager" else f" {r}")
     for ax, col, label in ((axes[0], "head_latency_ms", "head latency (ms / chunk, batch 1)"),
                            (axes[1], "infer_mem_mib", "peak inference memory of the head (MiB)")):
         ax.barh(labels, table[col], color=["tab:green" if p == "vita" else "tab:gray" for p in table.policy])

@@ -8,7 +8,7 @@ with the same noise (see :mod:`vita_bench.policies.runtimes.graph`):
     The policy's own ``predict_chunk``, as trained.
 ``compile``
     The traced graph (``torch.export``) under ``torch.compile`` with inductor freezing (weights
-    folded into the kernels as constants). Compiled in the process at the first call of each
+    folded into the kernels as constants), and CUDA graphs on CUDA. Compiled in the process at the first call of each
     batch size (inductor keeps its own on-disk cache); fp32 and bf16.
 ``onnx``
     The traced graph exported to ONNX and run by ONNX Runtime on the CPU, fp32, cached beside the
@@ -131,7 +131,10 @@ class GraphEngine:
             return OnnxGraph(path), read_info(path)
         program, info = trace_part(self.policy, part, sample)
         self.reused[part] = False
-        return torch.compile(program.module(), options={"freezing": True}, dynamic=False), info
+        # on CUDA with CUDA graphs too (what mode="reduce-overhead" sets; mode and options do not combine)
+        cuda = next((t.is_cuda for t in self.policy.parameters()), False)
+        return torch.compile(program.module(), options={"freezing": True, "triton.cudagraphs": cuda},
+                             dynamic=False), info
 
 
 def apply_runtime(runner, runtime: str, cache: ExportCache | None = None):
