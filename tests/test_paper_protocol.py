@@ -86,7 +86,8 @@ def _rows(**columns) -> pd.DataFrame:
             "origin": ["imitation"] * 3, "eval_checkpoint": ["last"] * 3, "episodes": [10] * 3,
             "eval_seed": [0] * 3, "precision": ["fp32"] * 3, "runtime": ["eager"] * 3, "seed": [0, 1, 2], "successes": [2, 4, 6],
             "success_rate": [0.2, 0.4, 0.6], "best_success_rate": [0.5, 0.7, 0.9],
-            "best_success_episodes": [10, 10, 10], "metric_name": [""] * 3, "metric_mean": [0.5] * 3,
+            "best_success_episodes": [10, 10, 10], "best_success_step": [4, 4, 4], "metric_name": [""] * 3,
+            "metric_mean": [0.5] * 3,
             "latency_ms_median": [1.0] * 3, "head_latency_ms_median": [0.5] * 3, "peak_infer_mem_bytes": [1] * 3,
             "params_total": [1] * 3, "checkpoint": [""] * 3}
     return pd.DataFrame({**base, **columns})
@@ -101,6 +102,18 @@ def test_select_best_takes_each_seeds_best_periodic_evaluation():
     assert leaderboard(no_periodic, "best").iloc[0].seeds == 1  # runs without periodic evaluation have no best
     with pytest.raises(UsageError, match="valid: last, best"):
         leaderboard(_rows(), "first")
+
+
+def test_select_best_shows_the_best_evaluations_metric_not_the_last_checkpoints(tmp_path):
+    # run a's best periodic evaluation (step 4) had coverage 0.9; its last checkpoint scored 0.5
+    (tmp_path / "a").mkdir()
+    pd.DataFrame({"step": [2, 4, 6], "eval_success": [0.1, 0.5, 0.3], "eval_coverage": [0.6, 0.9, 0.7]}).to_csv(
+        tmp_path / "a" / "train_log.csv", index=False)
+    rows = _rows(metric_name=["coverage"] * 3, checkpoint=[str(tmp_path / "a" / "last.pt"), "", ""],
+                 best_success_step=[4, 4, None])
+    assert leaderboard(rows, "last").iloc[0].metric_mean_mean == pytest.approx(0.5)
+    best = leaderboard(rows, "best").iloc[0]
+    assert best.metric_mean_mean == pytest.approx(0.9)  # runs b and c have no log to read it from: blank, not 0.5
 
 
 def test_paper_numbers():

@@ -226,6 +226,7 @@ def test_best_checkpoint_is_evaluated_on_request(workdir, pusht_store_path, caps
     assert main(["eval", *args, "--best", "--episodes", "2"]) == 0
     row = pd.read_csv(workdir / "results" / "results.csv").iloc[0]
     assert row.eval_checkpoint == "best" and row.checkpoint.endswith("best.pt") and row.best_success_step in (2, 4)
+    assert row.checkpoint.startswith(str(workdir.resolve() / "runs" / "PushT") + "/")  # absolute: found from any cwd
     assert main(["eval", *vita_state(pusht_store_path, 2, "--eval-every", "0"), "--best"]) == 2
     assert "has no best.pt" in one_error_line(capsys)
     assert main(["eval", "--checkpoint", row.checkpoint, "--best"]) == 2

@@ -20,7 +20,8 @@ def rows(successes, episodes=10, metric=("coverage", 0.25)) -> pd.DataFrame:
         "episodes": [episodes] * n, "eval_seed": [0] * n, "precision": ["fp32"] * n, "runtime": ["eager"] * n,
         "seed": list(range(n)),
         "successes": list(successes), "success_rate": [s / episodes for s in successes],
-        "best_success_rate": [None] * n, "best_success_episodes": [None] * n, "metric_name": [metric[0]] * n,
+        "best_success_rate": [None] * n, "best_success_episodes": [None] * n, "best_success_step": [None] * n,
+        "metric_name": [metric[0]] * n,
         "metric_mean": [metric[1]] * n, "latency_ms_median": [1.0] * n, "head_latency_ms_median": [0.5] * n,
         "peak_infer_mem_bytes": [1] * n, "params_total": [1] * n, "checkpoint": [""] * n})
 

@@ -7,6 +7,8 @@ evaluated more than once under the same protocol counts with its newest row.
 Which success a row shows is ``select``: ``last`` (the suite's: the evaluated checkpoint's episodes)
 or ``best`` (the paper's: each seed's best periodic evaluation during training, from the row's
 ``best_success_*`` fields; runs trained without periodic evaluation have none and are left out).
+Under ``best`` the task metric is that evaluation's too (read from the run's ``train_log.csv``; blank
+where the log is gone), not the last checkpoint's.
 
 The 95% interval of a row accounts for the episodes, not only the seed means: the Wilson interval
 of the seeds' pooled episodes, their count reduced by the seeds' spread (``success_ci_method``
@@ -21,7 +23,7 @@ import pandas as pd
 
 from vita_bench.errors import UsageError
 from vita_bench.leaderboard.schema import PROTOCOL_COLUMNS, RUN_COLUMNS
-from vita_bench.leaderboard.time_to import column_name, run_minutes
+from vita_bench.leaderboard.time_to import column_name, metric_at, run_minutes
 from vita_bench.stats import SEEDS_INTERVAL, seeds_wilson_interval
 
 GROUP = ["config_id", "protocol_id", "device"]
@@ -72,12 +74,15 @@ def selected_rows(results: pd.DataFrame, select: str = "last") -> pd.DataFrame:
 
 
 def _best_as_success(frame: pd.DataFrame) -> pd.DataFrame:
-    """Rows whose success fields are their run's best periodic evaluation (one row per run)."""
+    """Rows whose success fields and metric are their run's best periodic evaluation (one row per run)."""
     rate = pd.to_numeric(frame["best_success_rate"], errors="coerce")
     frame = frame[rate.notna()].drop_duplicates(["run_id", "device"], keep="last")
     rate = rate[frame.index].astype(float)
     episodes = pd.to_numeric(frame["best_success_episodes"], errors="coerce").fillna(0).astype(int)
-    return frame.assign(success_rate=rate, successes=(rate * episodes).round().astype(int), episodes=episodes)
+    metric = [metric_at(c, m, s) for c, m, s in zip(frame["checkpoint"], frame["metric_name"],
+                                                     pd.to_numeric(frame["best_success_step"], errors="coerce"))]
+    return frame.assign(success_rate=rate, successes=(rate * episodes).round().astype(int), episodes=episodes,
+                        metric_mean=pd.Series(metric, index=frame.index, dtype=float))
 
 
 def leaderboard(results: pd.DataFrame, select: str = "last", time_to: float | None = None,

@@ -64,6 +64,18 @@ def run_minutes(checkpoints: pd.Series, threshold: float, clock: str = "cpu") ->
     return checkpoints.map(one).astype(float)
 
 
+def metric_at(checkpoint, metric_name: str, step) -> float:
+    """The periodic evaluation's ``metric_name`` (``eval_<name>`` in the log beside ``checkpoint``) at
+    ``step``; NaN where the log, the column or the step is missing."""
+    log = read_log(Path(checkpoint).parent) if isinstance(checkpoint, str) and checkpoint else None
+    column = f"eval_{metric_name}"
+    if log is None or not metric_name or column not in log or "step" not in log or pd.isna(step):
+        return math.nan
+    values = pd.to_numeric(log.loc[pd.to_numeric(log["step"], errors="coerce") == int(step), column], errors="coerce")
+    values = values.dropna()
+    return float(values.iloc[-1]) if len(values) else math.nan
+
+
 def column_name(threshold: float, clock: str = "cpu") -> str:
     """``cpu_min_to_50pct``: the leaderboard column for ``threshold`` 0.5."""
     return f"{clock}_min_to_{round(threshold * 100):d}pct"
