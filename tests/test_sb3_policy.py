@@ -69,6 +69,7 @@ def test_sb3_model_gets_a_results_row_and_a_leaderboard_row(workdir, ppo_dir, ca
 @pytest.mark.xdist_group("sb3_ppo_dir")
 @pytest.mark.parametrize("extra, message", [
     (["--set", "algo=sac"], "is not a Stable-Baselines3 sac model"),
+    (["--set", "algo=a2c"], "is a Stable-Baselines3 ppo model, not a2c (told by its saved settings); give --set algo=ppo"),
     (["--set", "net_arch=[8]"], "only --set algo=ALGO is taken"),
     (["--set", "algo=dqn"], "valid values: ppo"),
     (["--obs", "image"], "is a state-observation model"),

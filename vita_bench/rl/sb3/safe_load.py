@@ -99,6 +99,7 @@ def read_sb3_model(path: str | Path, algo: str) -> SB3File:
     if not isinstance(action_space, spaces.Box):
         raise UsageError(f"{path} acts in {action_space}; vita-bench's tasks have continuous (Box) actions")
     _check_policy_class(data.get("policy_class"), path, algo, observation_space)
+    _check_algorithm(data, path, algo)
     if data.get("use_sde"):
         raise UsageError(f"{path}: SB3 models trained with use_sde are not supported")
     return SB3File(path, algo, observation_space, action_space, _policy_kwargs(data.get("policy_kwargs"), path),
@@ -121,6 +122,25 @@ def _check_policy_class(entry, path: Path, algo: str, observation_space) -> None
     module = entry.get("__module__") if isinstance(entry, dict) else None
     if module is not None and module != expected:
         raise _not_a_model(path, algo, f"its policy class is from {module}, {algo}'s {alias} from {expected}")
+
+
+def saved_algorithm(data: dict) -> str | None:
+    """The algorithm of a model whose policy class two algorithms share (PPO and A2C; TD3 and DDPG),
+    told by the attributes SB3 saves: PPO's ``n_epochs``; DDPG is TD3 with ``policy_delay`` 1 and no
+    target-noise clip. ``None`` for the other algorithms (their policy class names them)."""
+    if "n_steps" in data and "normalize_advantage" in data:  # on-policy
+        return "ppo" if "n_epochs" in data else "a2c"
+    if "policy_delay" in data:
+        return "ddpg" if data.get("policy_delay") == 1 and data.get("target_noise_clip") == 0.0 else "td3"
+    return None
+
+
+def _check_algorithm(data: dict, path: Path, algo: str) -> None:
+    """A PPO file is not imported as A2C (nor TD3 as DDPG): the row would name the wrong algorithm."""
+    found = saved_algorithm(data)
+    if found is not None and found != algo and not (algo == "td3" and found == "ddpg"):  # DDPG's settings are TD3's too
+        raise UsageError(f"{path} is a Stable-Baselines3 {found} model, not {algo} (told by its saved settings); "
+                         f"give --set algo={found}")
 
 
 def _integer(data: dict, key: str, path: Path) -> int | None:
