@@ -190,6 +190,26 @@ def test_an_address_where_nothing_listens_is_one_line_not_endless_retries(workdi
     assert f"cannot reach Ray at 127.0.0.1:{port}: nothing accepts a connection there" in _one_line(proc)
 
 
+def test_an_address_that_accepts_but_is_not_ray_is_one_line_not_a_hang():
+    from vita_bench.sweep.cluster import check_reachable
+
+    with socket.socket() as silent:  # accepts connections (the kernel's backlog) and never answers
+        silent.bind(("127.0.0.1", 0))
+        silent.listen(4)
+        port = silent.getsockname()[1]
+        with pytest.raises(UsageError, match="accepts connections there but does not answer as Ray"):
+            check_reachable(f"127.0.0.1:{port}", timeout=0.5)
+
+
+@pytest.mark.xdist_group("local_ray")
+def test_a_ray_gcs_answers_the_probe(local_ray):
+    import ray
+
+    from vita_bench.sweep.cluster import check_reachable
+
+    check_reachable(ray.get_runtime_context().gcs_address, timeout=5.0)
+
+
 def test_ray_addresses_are_checked():
     from vita_bench.sweep.cluster import host_and_port
 

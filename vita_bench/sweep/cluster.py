@@ -52,19 +52,46 @@ def host_and_port(address: str) -> tuple[str, int] | None:
     return host.strip("[]"), int(port)
 
 
+HTTP2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + bytes([0, 0, 0, 4, 0, 0, 0, 0, 0])
+"""A client's HTTP/2 connection preface and an empty SETTINGS frame (RFC 9113, 3.4); Ray's GCS and
+client servers speak gRPC, which is HTTP/2, and answer it with a SETTINGS frame of their own."""
+SETTINGS_FRAME = 4
+
+
 def check_reachable(address: str, timeout: float = CONNECT_TIMEOUT_S) -> None:
-    """Refuse, in one line, an address where nothing accepts a connection within ``timeout`` seconds."""
+    """Refuse, in one line, an address where nothing accepts a connection within ``timeout`` seconds, or
+    where what accepts it does not answer as a gRPC server within that time (``ray.init`` would wait there
+    forever). A hand-written probe: grpcio is not among Ray's dependencies any more."""
     target = host_and_port(address)
     if target is None:
         return
+    hint = "start the cluster (`ray start --head`) or leave --address and RAY_ADDRESS unset for a local instance"
     try:
-        with socket.create_connection(target, timeout=timeout):
-            pass
+        conn = socket.create_connection(target, timeout=timeout)
     except OSError as exc:
         reason = "no answer" if isinstance(exc, TimeoutError) else (exc.strerror or type(exc).__name__).lower()
         raise UsageError(f"cannot reach Ray at {address}: nothing accepts a connection there within {timeout:g} s "
-                         f"({reason}); start the cluster (`ray start --head`) or leave --address and RAY_ADDRESS "
-                         "unset for a local instance") from None
+                         f"({reason}); {hint}") from None
+    with conn:
+        if _first_frame_type(conn) != SETTINGS_FRAME:
+            raise UsageError(f"cannot reach Ray at {address}: something accepts connections there but does not "
+                             f"answer as Ray (a gRPC server) within {timeout:g} s; check the port (the head's GCS "
+                             f"port, 6379 by default), or {hint}")
+
+
+def _first_frame_type(conn: socket.socket) -> int | None:
+    """The type of the first HTTP/2 frame the server sends after our preface; ``None`` if none comes."""
+    head = b""
+    try:
+        conn.sendall(HTTP2_PREFACE)
+        while len(head) < 9:  # a frame header: length (3 bytes), type, flags, stream id (4)
+            chunk = conn.recv(9 - len(head))
+            if not chunk:
+                return None
+            head += chunk
+    except OSError:  # a timeout or a reset: no answer
+        return None
+    return head[3]
 
 
 def check_feasible(cpus: float, gpus: float) -> None:

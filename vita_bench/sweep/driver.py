@@ -138,7 +138,7 @@ def _start_ray(address: str | None, cpus: float, gpus: float = 0.0) -> bool:
         else:
             with local_instance_token():
                 ray.init(num_cpus=max(os.cpu_count() or 1, int(cpus)), include_dashboard=False, log_to_driver=False)
-    except (ConnectionError, RuntimeError, ValueError) as exc:
+    except (ConnectionError, RuntimeError, ValueError, ray.exceptions.AuthenticationError) as exc:
         raise UsageError(f"cannot start or reach Ray{f' at {address}' if address else ''}: "
                          f"{str(exc).splitlines()[0] if str(exc) else type(exc).__name__}") from exc
     try:
