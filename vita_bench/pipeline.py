@@ -285,8 +285,9 @@ def import_checkpoint(policy: str, path: str | Path, task: str | None, obs_mode:
     ckpt = getattr(importlib.import_module(module), function)(Path(path), task, obs_mode, overrides, statistics)
     directory = workspace.run_directory(ckpt.run)
     last = check_run_directory(directory) / "last.pt"
-    if last.exists() and Checkpoint.load(last).run != ckpt.run:
-        raise UsageError(ckpt.run.mismatch(Checkpoint.load(last).run, str(last)))
+    saved = Checkpoint.load(last).run if last.exists() else None
+    if saved is not None and saved != ckpt.run:
+        raise UsageError(ckpt.run.mismatch(saved, str(last)))
     directory.mkdir(parents=True, exist_ok=True)
     return ckpt.save(last)
 
