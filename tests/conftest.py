@@ -26,6 +26,15 @@ from vita_bench.evaluation import evaluate  # noqa: E402
 torch.set_num_threads(1)
 
 
+@pytest.fixture(scope="session", autouse=True)
+def private_cache_home(tmp_path_factory):
+    """The policy-card cache (``$XDG_CACHE_HOME/vita-bench``) of this worker and the processes its tests
+    start, not the user's: a listing cached by another checkout or run cannot answer a test."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("XDG_CACHE_HOME", str(tmp_path_factory.mktemp("cache-home")))
+        yield
+
+
 @pytest.fixture(autouse=True)
 def few_latency_calls(monkeypatch):
     """Evaluations in a test process time 5 calls per latency figure (after the warm-up), not 100: the
