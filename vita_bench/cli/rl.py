@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from vita_bench.cli.context import print_measurements, print_row, workspace_from_args
 from vita_bench.cli.options import (
+    DEFAULT_DATA,
     DEFAULT_RESULTS,
     DEFAULT_RUNS,
     add_rollout_args,
@@ -21,14 +22,16 @@ def cmd_rl(args) -> int:
     from vita_bench.runspec import EvalProtocol
 
     protocol = EvalProtocol(episodes=args.episodes, eval_seed=args.eval_seed, checkpoint="last")
-    run = plan_rl(args.task, args.algo, args.obs, args.seed, parse_overrides(args.set), args.residual_over)
+    run = plan_rl(args.task, args.algo, args.obs, args.seed, parse_overrides(args.set), args.residual_over,
+                  args.data, args.demos_path)
     workspace = workspace_from_args(args)
     pipeline.check_results(workspace.results)
     execution = pipeline.Execution(envs=args.envs, vectorization=args.vectorization,
                                    device=resolve_device(args.device), progress=not args.quiet)
     result = train_rl(run, workspace.run_directory(run.spec), execution.device, execution.progress, execution.say)
     if result.trained:
-        print(f"trained {run.spec.steps} steps in {result.seconds:.0f} s; checkpoint {result.checkpoint}")
+        print(f"trained {run.spec.steps} steps in {result.seconds:.0f} s ({result.cpu_seconds:.0f} CPU s); "
+              f"checkpoint {result.checkpoint}")
     evaluated = pipeline.evaluate(result.checkpoint, protocol, execution)
     path, outputs = pipeline.record(evaluated, workspace.results)
     print_row(evaluated.row)
@@ -57,6 +60,10 @@ def register(sub) -> None:
     p.add_argument("--residual-over", default=None, metavar="CHECKPOINT",
                    help="learn a bounded residual over this frozen imitation checkpoint (state obs; "
                         "applied action clip(base + residual_scale * residual), --set residual_scale=0.1)")
+    p.add_argument("--data", default=DEFAULT_DATA, help="root of the demo stores: where a residual's "
+                                                       "--set demo_episodes=N finds or makes the task's scripted demos")
+    p.add_argument("--demos-path", default=None, metavar="STORE",
+                   help="seed a residual's replay buffer with the first demo_episodes episodes of this store instead")
     p.add_argument("--runs", default=DEFAULT_RUNS, help="root of run directories (default ./runs)")
     p.add_argument("--run-dir", default=None, help="run directory (default RUNS/TASK/<run name and id>)")
     p.add_argument("--device", default="cpu", help="cpu (default; SB3's MLP agents are fastest there), cuda or auto")

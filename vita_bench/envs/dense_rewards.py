@@ -8,6 +8,9 @@ What the environments return (``reward`` of ``step``):
 - Can, Square: robosuite's sparse reward (1 on success), as robomimic's datasets were recorded.
 - CloseBox: sparse (1 on success, lid below 0.08 rad).
 
+``reward: sparse`` (:class:`SparseSuccess`, any task) trains on 1 at the success step and 0 at
+every other; the episode ends there, as it always does.
+
 ``reward: dense`` (the default in the YAML files for the sparse ones) trains on:
 
 - Can, Square: robosuite's own shaped reward (``reward_shaping=True``: reaching, grasping, lifting
@@ -30,7 +33,7 @@ import numpy as np
 from vita_bench.envs import get_task
 from vita_bench.errors import UsageError
 
-REWARDS = ("env", "dense")
+REWARDS = ("env", "dense", "sparse")
 CLOSEBOX_WIDEST_LID = 1.9
 """The widest initial lid angle (radians) of CloseBox's reset range."""
 
@@ -61,6 +64,15 @@ class SuccessHold(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
+class SparseSuccess(gym.Wrapper):
+    """Reward 1 at the step that succeeds (``info["is_success"]``), 0 at every other step: success,
+    which is what evaluation counts, is all it pays for."""
+
+    def step(self, action):
+        obs, _, terminated, truncated, info = self.env.step(action)
+        return obs, float(bool(info.get("is_success", False))), terminated, truncated, info
+
+
 def robosuite_shaped(env: gym.Env) -> gym.Env:
     """Can/Square: switch the wrapped robosuite environment to its shaped reward."""
     inner = getattr(env.unwrapped, "robosuite_env", None)
@@ -77,6 +89,8 @@ def shape_reward(env: gym.Env, task: str, reward: str) -> gym.Env:
         raise UsageError(f"unknown reward {reward!r}; valid: {', '.join(REWARDS)}")
     if reward == "env":
         return env
+    if reward == "sparse":
+        return SparseSuccess(env)
     family = get_task(task).family
     if task == "CloseBox":
         return LidAngleReward(env)

@@ -7,6 +7,12 @@ and ``hold_success`` (:mod:`vita_bench.envs.dense_rewards`; the success step pay
 correction as a fraction of the action half range, default 0.1) and ``checkpoint_every`` (a
 checkpoint every N steps, default 0: none; not part of the run's identity), and every other key is
 an argument of the SB3 algorithm.
+
+Residual runs of an off-policy algorithm (SAC, TD3, DDPG) also take :data:`RESIDUAL_DEFAULTS`:
+``exploration_ramp`` / ``exploration_unit`` (:mod:`vita_bench.rl.exploration`), ``demo_episodes`` /
+``demo_seed`` / ``demo_ratio`` (:mod:`vita_bench.rl.demo_buffer`) and ``critic_warmup``
+(:mod:`vita_bench.rl.agent`). At their defaults they are no part of the run's identity, so runs
+named before they existed keep their ids.
 ``--set KEY=VALUE`` overrides a key (the value is read as YAML: ``--set gamma=0.98``,
 ``--set "policy_kwargs={net_arch: [64, 64]}"``).
 """
@@ -23,13 +29,19 @@ import yaml
 from vita_bench.envs.dense_rewards import REWARDS
 from vita_bench.errors import UsageError
 from vita_bench.rl import RL_ALGOS
+from vita_bench.rl.exploration import ExplorationSchedule
 from vita_bench.rl.sb3.modeling import ACTIVATION_MODULES, algorithm_class
 from vita_bench.runspec import short_hash
 
+RESIDUAL_DEFAULTS = {"exploration_ramp": 0, "exploration_unit": "episode", "demo_episodes": 0, "demo_seed": 0,
+                     "demo_ratio": 0.5, "critic_warmup": 0}
+"""The residual-only keys beside ``residual_scale``, with their defaults (all off)."""
+RESIDUAL_KEYS = ("residual_scale", *RESIDUAL_DEFAULTS)
 META_KEYS = ("n_envs", "n_timesteps", "policy_kwargs", "normalize", "reward", "hold_success", "residual_scale",
-             "checkpoint_every")
-NOT_IDENTITY = ("checkpoint_every",)
-"""Keys that change what is saved, not the weights: left out of the run's identity."""
+             "checkpoint_every", *RESIDUAL_DEFAULTS)
+NOT_IDENTITY = ("checkpoint_every", "demo_seed")
+"""Keys left out of the run's identity: ``checkpoint_every`` changes what is saved, not the weights;
+the demos are named by their content's fingerprint (:attr:`Hyperparameters.demos_fingerprint`)."""
 POLICY_KWARGS = ("net_arch", "activation_fn", "log_std_init", "ortho_init", "n_critics")
 
 
@@ -39,6 +51,8 @@ class Hyperparameters:
     task: str
     values: dict[str, Any]
     """The resolved entry (YAML file, then ``--set``)."""
+    demos_fingerprint: str = ""
+    """A residual run seeded with demos: the fingerprint of the demo episodes (part of the identity)."""
 
     @property
     def n_envs(self) -> int:
@@ -63,6 +77,29 @@ class Hyperparameters:
         return bool(self.values.get("hold_success", False))
 
     @property
+    def exploration(self) -> ExplorationSchedule:
+        return ExplorationSchedule(self._residual("exploration_ramp"), self._residual("exploration_unit"))
+
+    @property
+    def demo_episodes(self) -> int:
+        return int(self._residual("demo_episodes"))
+
+    @property
+    def demo_seed(self) -> int:
+        return int(self._residual("demo_seed"))
+
+    @property
+    def demo_ratio(self) -> float:
+        return float(self._residual("demo_ratio"))
+
+    @property
+    def critic_warmup(self) -> int:
+        return int(self._residual("critic_warmup"))
+
+    def _residual(self, key: str):
+        return self.values.get(key, RESIDUAL_DEFAULTS[key])
+
+    @property
     def normalize(self) -> dict[str, Any] | None:
         """VecNormalize's keyword arguments, or ``None`` for no VecNormalize."""
         value = self.values.get("normalize", False)
@@ -85,7 +122,11 @@ class Hyperparameters:
     @property
     def identity(self) -> str:
         """A hash of the entry: two runs with equal hyperparameters share it."""
-        return short_hash({"algo": self.algo, **{k: v for k, v in self.values.items() if k not in NOT_IDENTITY}})
+        values = {k: v for k, v in self.values.items()
+                  if k not in NOT_IDENTITY and not (k in RESIDUAL_DEFAULTS and v == RESIDUAL_DEFAULTS[k])}
+        if self.demos_fingerprint:
+            values["demos_fingerprint"] = self.demos_fingerprint
+        return short_hash({"algo": self.algo, **values})
 
 
 def load_table(algo: str) -> dict[str, Any]:
@@ -140,6 +181,10 @@ def check(algo: str, task: str, values: dict[str, Any]) -> None:
         raise UsageError(f"bad value {values['hold_success']!r} for hold_success: expected true or false")
     if values.get("reward", "env") not in REWARDS:
         raise UsageError(f"bad value {values['reward']!r} for reward; valid values: {', '.join(REWARDS)}")
+    if values.get("reward") == "sparse" and values.get("hold_success", False):
+        raise UsageError("reward sparse pays 1 once, at success: it needs hold_success false "
+                         "(--set hold_success=false)")
+    check_residual(values)
     normalize = values.get("normalize", False)
     if not isinstance(normalize, (bool, dict)):
         raise UsageError(f"bad value {normalize!r} for normalize: expected true, false or VecNormalize arguments")
@@ -148,3 +193,33 @@ def check(algo: str, task: str, values: dict[str, Any]) -> None:
         raise UsageError(f"bad policy_kwargs {kwargs!r}: expected a mapping of {', '.join(POLICY_KWARGS)}")
     if "activation_fn" in kwargs and kwargs["activation_fn"] not in ACTIVATION_MODULES:
         raise UsageError(f"bad activation_fn {kwargs['activation_fn']!r}; valid: {', '.join(ACTIVATION_MODULES)}")
+
+
+def _whole(values: dict[str, Any], key: str, meaning: str, upper: int | None = None) -> None:
+    value = values.get(key, RESIDUAL_DEFAULTS[key])
+    if isinstance(value, bool) or not isinstance(value, int) or value < 0 or (upper is not None and value >= upper):
+        bound = f" below {upper}" if upper is not None else ""
+        raise UsageError(f"bad value {value!r} for {key}: expected a whole number >= 0{bound} ({meaning})")
+
+
+def check_residual(values: dict[str, Any]) -> None:
+    """The residual-only keys' values (whether the run is a residual is :func:`check_residual_use`'s)."""
+    ExplorationSchedule(values.get("exploration_ramp", 0), values.get("exploration_unit", "episode"))
+    _whole(values, "demo_episodes", "demo episodes in the replay buffer; 0: none")
+    _whole(values, "demo_seed", "seed of the scripted demos' first attempt", 2**32)
+    _whole(values, "critic_warmup", "gradient steps that train the critic only; 0: none")
+    ratio = values.get("demo_ratio", RESIDUAL_DEFAULTS["demo_ratio"])
+    if isinstance(ratio, bool) or not isinstance(ratio, (int, float)) or not 0 < ratio < 1:
+        raise UsageError(f"bad value {ratio!r} for demo_ratio: expected a number in (0, 1), the demos' share of "
+                         "each batch")
+
+
+def check_residual_use(algo: str, overrides: dict[str, Any], residual: bool, off_policy: tuple[str, ...]) -> None:
+    """Residual-only keys need ``--residual-over``; the schedule, demos and warm-up an off-policy algorithm."""
+    given = [k for k in RESIDUAL_KEYS if k in overrides]
+    if given and not residual:
+        raise UsageError(f"{', '.join(given)}: hyperparameters of residual runs; give --residual-over CHECKPOINT")
+    off = [k for k in ("exploration_ramp", "demo_episodes", "critic_warmup") if overrides.get(k)]
+    if off and algo not in off_policy:
+        raise UsageError(f"{', '.join(off)} need an off-policy algorithm; valid: {', '.join(off_policy)} "
+                         f"(got --algo {algo})")

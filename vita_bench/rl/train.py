@@ -11,11 +11,15 @@ curve ``progress.csv``, and ``last.pt``, the model as a checkpoint of the ``sb3`
 ``residual_over`` (``--residual-over CHECKPOINT``) trains a residual over a frozen imitation policy
 instead (:mod:`vita_bench.rl.residual`): the run's RLSpec names the base (policy, run id, file
 SHA-256), the residual sees observations its base normalized (so no VecNormalize), and ``last.pt``
-holds the base's weights with the residual's.
+holds the base's weights with the residual's. A residual run of an off-policy algorithm may add
+an exploration schedule, a demo-seeded replay buffer and a critic warm-up
+(:mod:`vita_bench.rl.agent`, :mod:`vita_bench.rl.demo_buffer`); the demos it is seeded with are
+part of its identity (their fingerprint, in the hyperparameters' hash).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import json
 import random
@@ -28,13 +32,15 @@ import numpy as np
 import torch
 
 from vita_bench.datasets.observation import check_obs_mode
+from vita_bench.datasets.store import EpisodeStore
 from vita_bench.envs import get_task, make_env
 from vita_bench.envs.dense_rewards import SuccessHold, shape_reward
 from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write
 from vita_bench.policies.config import canonical_overrides
 from vita_bench.progress import progress_bar
-from vita_bench.rl.hyperparams import Hyperparameters, resolve
+from vita_bench.rl.agent import OFF_POLICY, residual_agent_class
+from vita_bench.rl.hyperparams import Hyperparameters, check_residual_use, resolve
 from vita_bench.rl.residual import BaseCheckpoint, ResidualEnv, load_base
 from vita_bench.rl.sb3.configuration import SB3Config
 from vita_bench.rl.sb3.importing import import_sb3_model
@@ -59,6 +65,8 @@ class RLRun:
     """The ``sb3`` policy config the trained model will have (without its base)."""
     base: BaseCheckpoint | None = None
     """A residual run's frozen base."""
+    demos: tuple = ()
+    """A residual run's demo episodes for its replay buffer (store episodes); empty: none."""
 
 
 @dataclass
@@ -67,6 +75,8 @@ class RLResult:
     trained: bool
     """False when the run directory already held the complete run."""
     seconds: float
+    cpu_seconds: float = 0.0
+    """This process's CPU time over the training (all its threads)."""
 
 
 def _default(algo: str, name: str):
@@ -74,8 +84,13 @@ def _default(algo: str, name: str):
 
 
 def plan_rl(task: str, algo: str, obs_mode: str = "state", seed: int = 42,
-            overrides: dict[str, str] | None = None, residual_over: str | Path | None = None) -> RLRun:
-    """Validate an RL run (task, algorithm, hyperparameters, the base of a residual) and name it."""
+            overrides: dict[str, str] | None = None, residual_over: str | Path | None = None,
+            data_root: str | Path = "data", demos_path: str | Path | None = None, say: Say = print) -> RLRun:
+    """Validate an RL run (task, algorithm, hyperparameters, the base of a residual, its demos) and name it.
+
+    ``demo_episodes: K`` seeds a residual's replay buffer with the first K episodes of ``demos_path``
+    (an episode store), else of the task's scripted state demos under ``data_root`` (K episodes
+    from ``demo_seed``, generated if missing)."""
     get_task(task)
     check_obs_mode(obs_mode)
     overrides = dict(overrides or {})
@@ -83,9 +98,14 @@ def plan_rl(task: str, algo: str, obs_mode: str = "state", seed: int = 42,
     if residual_over is not None:
         base = load_base(residual_over, task, obs_mode)
         overrides.setdefault("normalize", "false")
-    elif "residual_scale" in overrides:
-        raise UsageError("residual_scale is a hyperparameter of residual runs; give --residual-over CHECKPOINT")
     hp = resolve(algo, task, overrides)
+    check_residual_use(algo, hp.values, base is not None, OFF_POLICY)
+    demos: tuple = ()
+    if hp.demo_episodes:
+        demos = _demo_episodes(task, hp, data_root, demos_path, say)
+        hp = dataclasses.replace(hp, demos_fingerprint=EpisodeStore.from_episodes(list(demos)).fingerprint())
+    elif demos_path is not None:
+        raise UsageError("--demos-path seeds a residual's replay buffer: give --set demo_episodes=N too")
     normalize = hp.normalize
     if base is not None and normalize is not None:
         raise UsageError("a residual sees observations its base normalized: normalize must be false")
@@ -101,7 +121,24 @@ def plan_rl(task: str, algo: str, obs_mode: str = "state", seed: int = 42,
     spec = RunSpec(task=task, policy="sb3", variant="default", obs_mode=obs_mode, preset=None,
                    overrides=canonical_overrides(SB3Config, None, config), seed=seed, steps=hp.n_timesteps,
                    batch_size=int(hp.values.get("batch_size", _default(algo, "batch_size"))), demos=None, rl=rl)
-    return RLRun(spec, hp, config, base)
+    return RLRun(spec, hp, config, base, demos)
+
+
+def _demo_episodes(task: str, hp: Hyperparameters, data_root, demos_path, say: Say) -> tuple:
+    """The first ``demo_episodes`` episodes of the named store or of the task's scripted demos."""
+    from vita_bench.datasets.scripted import ensure_demos
+    from vita_bench.runspec import DemoSpec
+
+    wanted = hp.demo_episodes
+    if demos_path is not None:
+        store = EpisodeStore.load(demos_path, extra_cameras=False)
+        store.check_fits(get_task(task), with_images=False, path=demos_path)
+    else:
+        store = ensure_demos(data_root, task, DemoSpec(wanted, hp.demo_seed, images=False), say=say)
+    if store.n_episodes < wanted:
+        raise UsageError(f"demo_episodes {wanted}: the demo store {store.path or ''} holds only {store.n_episodes}")
+    keys = ("agent_pos", "environment_state", "action", "reward")
+    return tuple({k: v for k, v in store.episode(i).items() if k in keys} for i in range(wanted))
 
 
 def _progress_callback(total: int, desc: str, enabled: bool):
@@ -166,23 +203,46 @@ def train_rl(run: RLRun, directory: str | Path, device: torch.device = torch.dev
     directory.mkdir(parents=True, exist_ok=True)
     say(f"training {spec.describe()} on {device} -> {directory}")
     venv = make_training_env(run)
+    residual_agent = run.base is not None and spec.rl.algo in OFF_POLICY
+    agent_class = residual_agent_class(spec.rl.algo) if residual_agent else algorithm_class(spec.rl.algo)
     try:
-        model = algorithm_class(spec.rl.algo)(
+        model = agent_class(
             "MlpPolicy" if spec.obs_mode == "state" else "MultiInputPolicy", venv, seed=spec.seed, device=device,
             policy_kwargs=hp.policy_kwargs, verbose=0, **hp.algorithm_kwargs)
     except (TypeError, ValueError, AssertionError) as exc:  # SB3 checks its arguments with asserts
         raise UsageError(f"{spec.rl.algo} cannot run with these hyperparameters ({type(exc).__name__}: {exc})") from exc
+    if residual_agent:
+        model.configure_residual(hp.exploration, hp.critic_warmup, spec.seed)
+    if run.demos:
+        seed_replay_buffer(run, model, say)
     model.set_logger(configure(str(directory), ["csv"]))  # the learning curve: progress.csv
     callbacks = [_progress_callback(hp.n_timesteps, f"{spec.rl.algo} {spec.task}", progress)]
     if hp.checkpoint_every:
         callbacks.append(_periodic_checkpoints(hp.checkpoint_every, lambda: save_checkpoint(
             run, model, venv, directory / CHECKPOINTS_DIR / str(model.num_timesteps), PERIODIC_FILE)))
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     model.learn(total_timesteps=hp.n_timesteps, callback=callbacks)
-    seconds = time.perf_counter() - t0
+    seconds, cpu_seconds = time.perf_counter() - t0, time.process_time() - cpu0
     last = save_checkpoint(run, model, venv, directory, "last.pt")
     venv.close()
-    return RLResult(last, True, seconds)
+    return RLResult(last, True, seconds, cpu_seconds)
+
+
+def seed_replay_buffer(run: RLRun, model, say: Say = print) -> None:
+    """Replace the model's replay buffer by one that also holds the run's demos as residual transitions."""
+    from vita_bench.rl.demo_buffer import DemoSeededReplayBuffer, residual_transitions
+
+    hp = run.hyperparameters
+    gamma = hp.values.get("gamma", _default(run.spec.rl.algo, "gamma"))
+    demos = residual_transitions(list(run.demos), run.base.residual_base(), run.config.residual_scale, hp.reward,
+                                 1.0 / (1.0 - gamma) if hp.hold_success else 1.0)
+    say(f"replay buffer seeded with {len(demos)} transitions of {len(run.demos)} demos "
+        f"({demos.within_bound:.0%} of their corrections within the residual's bound), {hp.demo_ratio:.0%} of "
+        "each batch")
+    model.replay_buffer = DemoSeededReplayBuffer(
+        model.buffer_size, model.observation_space, model.action_space, device=model.device, n_envs=model.n_envs,
+        optimize_memory_usage=model.optimize_memory_usage, **(model.replay_buffer_kwargs or {}), demos=demos,
+        demo_ratio=hp.demo_ratio)
 
 
 def _periodic_checkpoints(every: int, save: Callable[[], Path]):

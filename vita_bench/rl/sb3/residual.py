@@ -88,6 +88,8 @@ class ResidualBase(nn.Module):
         return torch.cat([normalized, (base_action - centre) / half], dim=-1)
 
     def apply(self, base_action: torch.Tensor, residual: torch.Tensor, scale: float) -> torch.Tensor:
-        """The executed action: ``clip(base + scale * residual * half_range)`` (exactly the base's for scale 0)."""
+        """The executed action: ``clip(base + scale * clip(residual, -1, 1) * half_range, low, high)``, never
+        further than ``scale * half_range`` from the base's (exactly the base's for scale 0)."""
         _, half = self._half_range()
-        return torch.minimum(torch.maximum(base_action + scale * residual * half, self.low), self.high)
+        bounded = residual.clamp(-1.0, 1.0)  # SAC's, TD3's and DDPG's are tanh outputs already; PPO's are Gaussian
+        return torch.minimum(torch.maximum(base_action + scale * bounded * half, self.low), self.high)
