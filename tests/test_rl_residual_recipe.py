@@ -15,7 +15,7 @@ from vita_bench.datasets.store import EpisodeStore
 from vita_bench.envs import make_env
 from vita_bench.envs.dense_rewards import SparseSuccess, shape_reward
 from vita_bench.errors import UsageError
-from vita_bench.rl.agent import residual_agent_class
+from vita_bench.rl.agent import residual_agent_class, zero_final_layer
 from vita_bench.rl.demo_buffer import DemoSeededReplayBuffer, residual_transitions
 from vita_bench.rl.exploration import ExplorationSchedule
 from vita_bench.rl.residual import ResidualEnv, load_base
@@ -26,7 +26,7 @@ QUICK = ["--episodes", "1", "--envs", "1", "--vectorization", "sync", "--quiet"]
 TINY = ["--set", "n_timesteps=96", "--set", "learning_starts=32", "--set", "batch_size=16", "--set", "buffer_size=1000",
         "--set", "policy_kwargs={net_arch: [16]}", "--set", "reward=sparse", "--set", "hold_success=false"]
 RECIPE = ["--set", "residual_scale=0.05", "--set", "exploration_ramp=48", "--set", "demo_episodes=2",
-          "--set", "critic_warmup=20"]
+          "--set", "critic_warmup=20", "--set", "residual_init=zero"]
 
 
 def residual_env(vita_checkpoint, scale: float, reward: str = "sparse") -> ResidualEnv:
@@ -110,6 +110,20 @@ def test_the_schedule_gates_the_residual_and_the_buffer_stores_what_acted(vita_c
         assert not ramped[0].any() and (ramped[1:48] != 0).all()
 
 
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_a_zero_initialized_residual_starts_at_the_bases_actions(vita_checkpoint, algo):
+    from stable_baselines3.common.env_util import make_vec_env
+
+    venv = make_vec_env(lambda: residual_env(vita_checkpoint, 0.05), n_envs=1, seed=0)
+    model = residual_agent_class(algo)("MlpPolicy", venv, seed=0, buffer_size=100, policy_kwargs={"net_arch": [16]})
+    obs = np.random.default_rng(0).normal(0, 3, (64, *venv.observation_space.shape)).astype(np.float32)
+    assert np.abs(model.predict(obs, deterministic=True)[0]).max() > 1e-3  # SB3's own initialization
+    zero_final_layer(model, algo)
+    assert not model.predict(obs, deterministic=True)[0].any()
+    if algo == "td3":
+        assert np.array_equal(model.actor_target(torch.as_tensor(obs)).detach().numpy(), np.zeros((64, 2)))
+
+
 def test_the_critic_warmup_moves_the_critic_and_not_the_actor(vita_checkpoint):
     model = tiny_agent(vita_checkpoint, ramp=0, critic_warmup=10**9).learn(48)
     fresh = tiny_agent(vita_checkpoint, ramp=0, critic_warmup=10**9)
@@ -183,11 +197,12 @@ def test_each_part_is_part_of_the_run_identity(vita_checkpoint, pusht_store_path
     ids.add(plan(vita_checkpoint, pusht_store_path, exploration_ramp=100, exploration_unit="step").spec.run_id)
     ids.add(plan(vita_checkpoint, pusht_store_path, demo_episodes=2, demo_ratio=0.25).spec.run_id)
     ids.add(plan(vita_checkpoint, pusht_store_path, demo_episodes=1).spec.run_id)
+    ids.add(plan(vita_checkpoint, pusht_store_path, residual_init="zero").spec.run_id)
     ids.add(plan_rl("PushT", "sac", "state", 1, {}, vita_checkpoint).spec.run_id)  # dense env reward, held
-    assert len(ids | {plain}) == 9
+    assert len(ids | {plain}) == 10
     # at their defaults the new keys name no other run (runs named before them keep their ids)
     assert plan(vita_checkpoint, pusht_store_path, exploration_ramp=0, critic_warmup=0, demo_episodes=0,
-                demo_ratio=0.5).spec.run_id == plain
+                demo_ratio=0.5, residual_init="sb3").spec.run_id == plain
 
 
 def test_a_repeated_or_resumed_run_with_the_same_seed_is_the_same_run(workdir, vita_checkpoint, pusht_store_path,
@@ -211,6 +226,7 @@ def test_a_repeated_or_resumed_run_with_the_same_seed_is_the_same_run(workdir, v
     (["--set", "demo_episodes=two"], "demo_episodes: expected a whole number >= 0"),
     (["--set", "demo_ratio=1.5", "--set", "demo_episodes=1"], "demo_ratio: expected a number in (0, 1)"),
     (["--set", "critic_warmup=0.5"], "critic_warmup: expected a whole number >= 0"),
+    (["--set", "residual_init=small"], "valid values: sb3, zero"),
     (["--set", "reward=sparse"], "needs hold_success false"),
     (["--set", "demo_episodes=99", "--set", "reward=sparse", "--set", "hold_success=false"], "holds only 3"),
     (["--set", "demo_episodes=1"], "records no rewards"),

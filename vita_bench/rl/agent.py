@@ -13,12 +13,28 @@ from __future__ import annotations
 from contextlib import contextmanager
 
 import numpy as np
+from torch import nn
 
 from vita_bench.rl.exploration import ExplorationSchedule
 from vita_bench.rl.sb3.modeling import algorithm_class
 
 OFF_POLICY = ("sac", "td3", "ddpg")
 """The algorithms a residual's schedule, demo buffer and critic warm-up apply to."""
+INITS = ("sb3", "zero")
+"""``residual_init``: SB3's initialization, or the actor's last layer zeroed."""
+
+
+def zero_final_layer(model, algo: str) -> None:
+    """Zero the layer that outputs the action (mean), so that the deterministic residual starts at
+    exactly 0, the base's own actions: SB3's random initialization is a fixed correction of its own,
+    a few percent of the bound at real states, which already costs a precise task its successes.
+    Exploration noise (SAC's log std, PPO's) is left as it is."""
+    head = model.policy.action_net if algo not in OFF_POLICY else model.actor.mu
+    final = [m for m in head.modules() if isinstance(m, nn.Linear)][-1]
+    nn.init.zeros_(final.weight)
+    nn.init.zeros_(final.bias)
+    if getattr(model, "actor_target", None) is not None:  # TD3 and DDPG start their target from the actor
+        model.actor_target.load_state_dict(model.actor.state_dict())
 
 
 @contextmanager

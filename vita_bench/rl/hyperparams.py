@@ -10,8 +10,9 @@ an argument of the SB3 algorithm.
 
 Residual runs of an off-policy algorithm (SAC, TD3, DDPG) also take :data:`RESIDUAL_DEFAULTS`:
 ``exploration_ramp`` / ``exploration_unit`` (:mod:`vita_bench.rl.exploration`), ``demo_episodes`` /
-``demo_seed`` / ``demo_ratio`` (:mod:`vita_bench.rl.demo_buffer`) and ``critic_warmup``
-(:mod:`vita_bench.rl.agent`). At their defaults they are no part of the run's identity, so runs
+``demo_seed`` / ``demo_ratio`` (:mod:`vita_bench.rl.demo_buffer`), ``critic_warmup`` and
+``residual_init`` (:mod:`vita_bench.rl.agent`; ``residual_init`` also for PPO and A2C). At their
+defaults they are no part of the run's identity, so runs
 named before they existed keep their ids.
 ``--set KEY=VALUE`` overrides a key (the value is read as YAML: ``--set gamma=0.98``,
 ``--set "policy_kwargs={net_arch: [64, 64]}"``).
@@ -29,12 +30,13 @@ import yaml
 from vita_bench.envs.dense_rewards import REWARDS
 from vita_bench.errors import UsageError
 from vita_bench.rl import RL_ALGOS
+from vita_bench.rl.agent import INITS
 from vita_bench.rl.exploration import ExplorationSchedule
 from vita_bench.rl.sb3.modeling import ACTIVATION_MODULES, algorithm_class
 from vita_bench.runspec import short_hash
 
 RESIDUAL_DEFAULTS = {"exploration_ramp": 0, "exploration_unit": "episode", "demo_episodes": 0, "demo_seed": 0,
-                     "demo_ratio": 0.5, "critic_warmup": 0}
+                     "demo_ratio": 0.5, "critic_warmup": 0, "residual_init": "sb3"}
 """The residual-only keys beside ``residual_scale``, with their defaults (all off)."""
 RESIDUAL_KEYS = ("residual_scale", *RESIDUAL_DEFAULTS)
 META_KEYS = ("n_envs", "n_timesteps", "policy_kwargs", "normalize", "reward", "hold_success", "residual_scale",
@@ -95,6 +97,10 @@ class Hyperparameters:
     @property
     def critic_warmup(self) -> int:
         return int(self._residual("critic_warmup"))
+
+    @property
+    def residual_init(self) -> str:
+        return str(self._residual("residual_init"))
 
     def _residual(self, key: str):
         return self.values.get(key, RESIDUAL_DEFAULTS[key])
@@ -208,6 +214,8 @@ def check_residual(values: dict[str, Any]) -> None:
     _whole(values, "demo_episodes", "demo episodes in the replay buffer; 0: none")
     _whole(values, "demo_seed", "seed of the scripted demos' first attempt", 2**32)
     _whole(values, "critic_warmup", "gradient steps that train the critic only; 0: none")
+    if values.get("residual_init", "sb3") not in INITS:
+        raise UsageError(f"bad value {values['residual_init']!r} for residual_init; valid values: {', '.join(INITS)}")
     ratio = values.get("demo_ratio", RESIDUAL_DEFAULTS["demo_ratio"])
     if isinstance(ratio, bool) or not isinstance(ratio, (int, float)) or not 0 < ratio < 1:
         raise UsageError(f"bad value {ratio!r} for demo_ratio: expected a number in (0, 1), the demos' share of "

@@ -39,7 +39,7 @@ from vita_bench.errors import UsageError
 from vita_bench.fileio import atomic_write
 from vita_bench.policies.config import canonical_overrides
 from vita_bench.progress import progress_bar
-from vita_bench.rl.agent import OFF_POLICY, residual_agent_class
+from vita_bench.rl.agent import OFF_POLICY, residual_agent_class, zero_final_layer
 from vita_bench.rl.demo_buffer import DEMO_REWARDS, DemoSeededReplayBuffer, residual_transitions
 from vita_bench.rl.hyperparams import Hyperparameters, check_residual_use, resolve
 from vita_bench.rl.residual import BaseCheckpoint, ResidualEnv, load_base
@@ -222,6 +222,8 @@ def train_rl(run: RLRun, directory: str | Path, device: torch.device = torch.dev
         raise UsageError(f"{spec.rl.algo} cannot run with these hyperparameters ({type(exc).__name__}: {exc})") from exc
     if residual_agent:
         model.configure_residual(hp.exploration, hp.critic_warmup, spec.seed)
+    if run.base is not None and hp.residual_init == "zero":
+        zero_final_layer(model, spec.rl.algo)
     if run.demos:
         seed_replay_buffer(run, model, say)
     model.set_logger(configure(str(directory), ["csv"]))  # the learning curve: progress.csv
