@@ -3,6 +3,9 @@
 Indices past an episode's end are clamped to its last frame (the last action repeats) and marked in
 ``action_is_pad``. The last ``horizon - n_action_steps - n_obs_steps + 1`` frames of an episode are
 never window starts, as in the reference code.
+
+Given ``features`` (a frozen trunk's map of every frame, :mod:`vita_bench.training.feature_cache`),
+a window carries its frame's map as ``features`` instead of the frame.
 """
 
 from __future__ import annotations
@@ -24,6 +27,7 @@ class WindowSampler:
         n_action_steps: int,
         n_obs_steps: int = 1,
         image_key: str = "img",
+        features: np.ndarray | None = None,
     ):
         self.obs_mode = check_obs_mode(obs_mode)
         self.horizon = horizon
@@ -33,7 +37,8 @@ class WindowSampler:
         )
         self.action = np.asarray(store.data["action"], dtype=np.float32)
         # EpisodeStore.check_fits has refused an image run on a store without images.
-        self.images = store.data[image_key] if obs_mode == "image" else None
+        self.images = store.data[image_key] if obs_mode == "image" and features is None else None
+        self.features = features if obs_mode == "image" else None
         drop = max(horizon - n_action_steps - n_obs_steps + 1, 0)
         starts, last = [], []
         for start, end in store.episode_bounds():
@@ -58,6 +63,8 @@ class WindowSampler:
         }
         if self.images is not None:
             out["image"] = np.asarray(self.images[t0])
+        if self.features is not None:
+            out["features"] = np.asarray(self.features[t0])
         return out
 
     def batch_at(self, step: int, batch_size: int, seed: int, rank: int = 0, world: int = 1) -> dict[str, np.ndarray]:

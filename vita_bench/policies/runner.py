@@ -95,6 +95,8 @@ class PolicyRunner(nn.Module):
         if "image" in obs and self.spec.obs_mode == "image":
             image = torch.as_tensor(obs["image"], device=self.device)
             out["image"] = image.permute(0, 3, 1, 2).float().div_(255.0)
+        if "features" in obs and self.spec.obs_mode == "image":  # a frozen trunk's cached maps of the frames
+            out["features"] = torch.as_tensor(obs["features"], device=self.device).float()
         return self.to_policy_dtype(out)
 
     def to_policy_dtype(self, obs: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:

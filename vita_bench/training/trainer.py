@@ -37,6 +37,7 @@ from vita_bench.threads import compute_threads
 from vita_bench.training.checkpoint import Checkpoint
 from vita_bench.training.distributed import World, check_batch_size, check_full_batches, data_parallel, join, seed_rank
 from vita_bench.training.ema import EMA
+from vita_bench.training.feature_cache import training_features
 from vita_bench.training.log import TrainLog, write_config
 from vita_bench.training.rundir import check_run_directory
 from vita_bench.training.schedule import make_optimizer, warmup_cosine
@@ -204,7 +205,8 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
     runner = build_runner(spec.policy, spec.task, spec.obs_mode, stats, config=config).to(device)
     seed_rank(spec.seed, world.rank)  # after the weights: the ranks build the same model, then draw their own noise
     policy = runner.policy
-    sampler = WindowSampler(store, spec.obs_mode, policy.spec.horizon, policy.spec.n_action_steps)
+    features = training_features(runner, store, progress, say)  # None unless the image trunk is frozen
+    sampler = WindowSampler(store, spec.obs_mode, policy.spec.horizon, policy.spec.n_action_steps, features=features)
     check_full_batches(len(sampler), spec.batch_size, world.size)
     config_dict = dataclasses.asdict(config)
     optimizer = make_optimizer(policy)

@@ -7,6 +7,11 @@ statistics, one random crop offset per batch in training and per episode at eval
 The config can swap the trunk (``vision_backbone``), the pooling (``vision_pool``) and the crop
 offsets (``crop_offsets="sample"``: one per sample, a random-shift augmentation); see
 :mod:`vita_bench.policies.common.vision`.
+
+With ``frozen_backbone`` the trunk sees the whole frame and the crop moves on its feature map
+(the same share of it), so the maps of the demo frames can be computed once
+(:meth:`ImageObserver.encode_frames`, :mod:`vita_bench.training.feature_cache`) and a training
+batch can carry them as ``features`` instead of ``image``: both give the same output.
 """
 
 from __future__ import annotations
@@ -48,11 +53,18 @@ class ImageObserver(nn.Module):
             raise ValueError("the image observer needs spec.image_shape")
         self.grid = grid
         self.crop_shape = spec.crop_shape or spec.image_shape[1:]
+        self.spec_image_shape = tuple(spec.image_shape[1:])
         self.eval_crop = config.eval_crop
         self.per_sample_crops = config.crop_offsets == "sample"
         self.backbone, self.feature_channels = make_trunk(config)
-        self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1), persistent=False)
-        self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1), persistent=False)
+        self.frozen = config.frozen_backbone
+        if self.frozen:
+            self.backbone.requires_grad_(False)
+        # a pretrained trunk expects the input range it was trained on (ImageNet mean/std by default)
+        mean = getattr(self.backbone, "input_mean", IMAGENET_MEAN)
+        std = getattr(self.backbone, "input_std", IMAGENET_STD)
+        self.register_buffer("mean", torch.tensor(mean).view(1, 3, 1, 1), persistent=False)
+        self.register_buffer("std", torch.tensor(std).view(1, 3, 1, 1), persistent=False)
         if grid and config.vision_pool != "avg":
             raise UsageError("the grid variants pool the feature map into 3x3 tokens: use vision_pool=avg")
         c = self.feature_channels
@@ -68,8 +80,9 @@ class ImageObserver(nn.Module):
     def out_dim(self) -> int:
         return self.out_shape[-1]
 
-    def crop(self, image: torch.Tensor) -> torch.Tensor:
-        h, w = self.crop_shape
+    def crop(self, image: torch.Tensor, shape: tuple[int, int] | None = None) -> torch.Tensor:
+        """``image`` (or a feature map) cropped to ``shape`` (default: the spec's crop shape)."""
+        h, w = shape or self.crop_shape
         H, W = image.shape[-2:]
         if (h, w) == (H, W):
             return image
@@ -88,8 +101,22 @@ class ImageObserver(nn.Module):
         return image[..., top : top + h, left : left + w]
 
     def feature_map(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
-        """The trunk's (B, C, h', w') map of the normalized, cropped image."""
-        return self.backbone(self.crop((obs["image"] - self.mean) / self.std))
+        """The trunk's (B, C, h', w') map of the normalized, cropped image; with a frozen trunk, the
+        crop of the whole frame's map (``obs["features"]`` when the batch carries it)."""
+        if not self.frozen:
+            return self.backbone(self.crop((obs["image"] - self.mean) / self.std))
+        fmap = obs["features"] if "features" in obs else self.encode_frames(obs["image"])
+        return self.crop(fmap, self.feature_crop_shape(fmap.shape[-2:]))
+
+    @torch.no_grad()
+    def encode_frames(self, image: torch.Tensor) -> torch.Tensor:
+        """The frozen trunk's map of whole frames (B, 3, H, W) in [0, 1]: what the feature cache stores."""
+        return self.backbone((image - self.mean) / self.std)
+
+    def feature_crop_shape(self, map_shape) -> tuple[int, int]:
+        """The crop's share of the frame, applied to a map of ``map_shape`` (at least one cell)."""
+        (h, w), (H, W) = self.crop_shape, self.spec_image_shape
+        return max(1, round(map_shape[0] * h / H)), max(1, round(map_shape[1] * w / W))
 
     def forward(self, obs: dict[str, torch.Tensor]) -> torch.Tensor:
         fmap = self.feature_map(obs)
