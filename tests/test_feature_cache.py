@@ -110,3 +110,15 @@ def test_evaluation_encodes_live_frames_with_the_cropped_share(saved_store):
     assert chunk.shape == (2, runner.spec.n_action_steps, runner.spec.action_dim) and np.isfinite(chunk).all()
     fmap = runner.policy.observer.feature_map(runner.observation(obs))
     assert fmap.shape[-2:] == (21, 21)  # 84/96 of the 24x24 map
+
+
+def test_cpu_pretrained_preset_is_the_cpu_one_with_a_frozen_imagenet_trunk():
+    from vita_bench.policies.config import build_config
+    from vita_bench.policies.registry import load_policy_class
+
+    for name in ("vita", "fm", "dp", "act"):
+        config_class = load_policy_class(name).config_class
+        pretrained, cpu = build_config(config_class, "cpu-pretrained"), build_config(config_class, "cpu")
+        assert (pretrained.vision_backbone, pretrained.backbone_weights, pretrained.frozen_backbone) == (
+            "efficientnet_lite0", "imagenet", True)
+        assert pretrained.image_size == cpu.image_size == "cpu" and pretrained.lr == cpu.lr

@@ -126,6 +126,21 @@ CPU_IMAGE_RECIPE: dict[str, Any] = {
 """The image half of every built-in ``cpu`` preset (inert with state observations): the family's
 CPU camera size, a compact conv trunk with spatial-softmax keypoints and per-sample random shifts.
 A plugin's own ``cpu`` preset can include it the same way (``{**CPU_IMAGE_RECIPE, ...}``)."""
+PRETRAINED_PRESET = "cpu-pretrained"
+PRETRAINED_IMAGE_RECIPE: dict[str, Any] = {
+    "vision_backbone": "efficientnet_lite0",
+    "backbone_weights": "imagenet",
+    "frozen_backbone": True,
+}
+"""What the ``cpu-pretrained`` preset changes in the ``cpu`` one: a frozen ImageNet EfficientNet-lite0
+trunk (offline weights, ``vita-bench[pretrained]``) whose maps of the demo frames are cached."""
+
+
+def with_pretrained_preset(presets: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """``presets`` plus ``cpu-pretrained``: the ``cpu`` preset with :data:`PRETRAINED_IMAGE_RECIPE`."""
+    return {**presets, PRETRAINED_PRESET: {**presets["cpu"], **PRETRAINED_IMAGE_RECIPE}}
+
+
 BACKBONES = ("resnet18", "conv", "efficientnet_lite0")
 POOLS = ("avg", "spatial_softmax")
 CROP_OFFSETS = ("batch", "sample")

@@ -5,7 +5,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from vita_bench.policies.config import CPU_IMAGE_RECIPE, PolicyConfig, check_choice, check_nonnegative, check_positive
+from vita_bench.policies.config import (
+    CPU_IMAGE_RECIPE,
+    PolicyConfig,
+    check_choice,
+    check_nonnegative,
+    check_positive,
+    with_pretrained_preset,
+)
 
 
 @dataclass
@@ -47,7 +54,7 @@ class ACTConfig(PolicyConfig):
     kl_weight: float = 10.0
     """Weight of the KL term."""
 
-    presets: ClassVar[dict[str, dict[str, Any]]] = {
+    presets: ClassVar[dict[str, dict[str, Any]]] = with_pretrained_preset({
         "cpu": {
             **CPU_IMAGE_RECIPE,
             "backbone_lr_scale": 1.0,  # the CPU recipe's conv trunk learns from scratch
@@ -60,7 +67,7 @@ class ACTConfig(PolicyConfig):
             "warmup_steps": 200,
             "lr": 1e-4,
         },
-    }
+    })
 
     def validate(self) -> None:
         super().validate()

@@ -6,7 +6,14 @@ from dataclasses import dataclass
 from typing import Any, ClassVar
 
 from vita_bench.errors import UsageError
-from vita_bench.policies.config import CPU_IMAGE_RECIPE, PolicyConfig, check_choice, check_nonnegative, check_positive
+from vita_bench.policies.config import (
+    CPU_IMAGE_RECIPE,
+    PolicyConfig,
+    check_choice,
+    check_nonnegative,
+    check_positive,
+    with_pretrained_preset,
+)
 
 
 @dataclass
@@ -43,7 +50,7 @@ class DPConfig(PolicyConfig):
     mask_loss_for_padding: bool = False
     """Leave the padded steps past an episode's end out of the loss."""
 
-    presets: ClassVar[dict[str, dict[str, Any]]] = {
+    presets: ClassVar[dict[str, dict[str, Any]]] = with_pretrained_preset({
         "cpu": {
             **CPU_IMAGE_RECIPE,
             "backbone_lr_scale": 1.0,  # the CPU recipe's conv trunk learns from scratch
@@ -53,7 +60,7 @@ class DPConfig(PolicyConfig):
             "warmup_steps": 200,
             "lr": 3e-4,
         },
-    }
+    })
 
     def validate(self) -> None:
         super().validate()

@@ -5,7 +5,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from vita_bench.policies.config import CPU_IMAGE_RECIPE, PolicyConfig, check_nonnegative, check_positive
+from vita_bench.policies.config import (
+    CPU_IMAGE_RECIPE,
+    PolicyConfig,
+    check_nonnegative,
+    check_positive,
+    with_pretrained_preset,
+)
 
 VARIANTS = ("transformer", "mlp", "unet", "cross")
 
@@ -47,7 +53,7 @@ class FMConfig(PolicyConfig):
     """GroupNorm groups of the U-Net."""
 
     variants: ClassVar[tuple[str, ...]] = VARIANTS
-    presets: ClassVar[dict[str, dict[str, Any]]] = {
+    presets: ClassVar[dict[str, dict[str, Any]]] = with_pretrained_preset({
         "cpu": {
             **CPU_IMAGE_RECIPE,
             "hidden_dim": 128,
@@ -60,7 +66,7 @@ class FMConfig(PolicyConfig):
             "warmup_steps": 200,
             "lr": 3e-4,
         },
-    }
+    })
 
     def validate(self) -> None:
         super().validate()

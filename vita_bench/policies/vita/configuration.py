@@ -5,7 +5,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
-from vita_bench.policies.config import CPU_IMAGE_RECIPE, PolicyConfig, check_nonnegative, check_positive
+from vita_bench.policies.config import (
+    CPU_IMAGE_RECIPE,
+    PolicyConfig,
+    check_nonnegative,
+    check_positive,
+    with_pretrained_preset,
+)
 
 VARIANTS = ("mlp", "grid")
 
@@ -58,7 +64,7 @@ class VITAConfig(PolicyConfig):
     """Weight of the KL term (``variational`` only)."""
 
     variants: ClassVar[tuple[str, ...]] = VARIANTS
-    presets: ClassVar[dict[str, dict[str, Any]]] = {
+    presets: ClassVar[dict[str, dict[str, Any]]] = with_pretrained_preset({
         # The quick main job: 10000 PushT steps of batch 128, 9-12 minutes on a 2-core CPU.
         "cpu": {
             **CPU_IMAGE_RECIPE,
@@ -69,7 +75,7 @@ class VITAConfig(PolicyConfig):
             "warmup_steps": 200,
             "lr": 1e-3,
         },
-    }
+    })
 
     def validate(self) -> None:
         super().validate()
