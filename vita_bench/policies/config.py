@@ -55,6 +55,11 @@ class PolicyConfig:
     """Freeze the pretrained image trunk: its feature maps of the demo frames are computed once into a
     feature cache beside the demo store (rebuilt when the trunk or the store changes), so a training
     step costs about what a state step does; the crop (random shift) then moves on the feature map."""
+    trunk_pretrain_steps: int = 0
+    """In-domain pretraining with the simulator's ground truth: before policy training, the image trunk
+    (with the observer's pooling and a linear head) regresses the demo frames' standardized
+    ``environment_state`` for this many steps of the run's batch size at ``lr``; the policy then
+    trains on it, frozen with ``frozen_backbone`` (cached), else fine-tuned. 0: none."""
     eval_crop: str = "random"
     """``"random"`` as the reference code does at evaluation, or ``"center"``."""
     state_hidden_dim: int = 512
@@ -108,9 +113,10 @@ class PolicyConfig:
         check_nonnegative(self, "backbone_lr_scale", "weight_decay", "warmup_steps", "grad_clip_norm")
         if not 1 <= self.efficientnet_blocks <= 16:
             raise UsageError(f"bad value {self.efficientnet_blocks!r} for efficientnet_blocks: expected 1 to 16")
-        if self.frozen_backbone and self.backbone_weights is None:
+        check_nonnegative(self, "trunk_pretrain_steps")
+        if self.frozen_backbone and self.backbone_weights is None and not self.trunk_pretrain_steps:
             raise UsageError("frozen_backbone freezes pretrained weights: set backbone_weights=imagenet (or a file) "
-                             "with vision_backbone=efficientnet_lite0 or resnet18")
+                             "with vision_backbone=efficientnet_lite0 or resnet18, or trunk_pretrain_steps > 0")
         if not 0.0 <= self.ema_max_decay <= 1.0:
             raise UsageError(f"bad value {self.ema_max_decay!r} for ema_max_decay: expected a number in [0, 1]")
 

@@ -39,6 +39,7 @@ from vita_bench.training.distributed import World, check_batch_size, check_full_
 from vita_bench.training.ema import EMA
 from vita_bench.training.feature_cache import training_features
 from vita_bench.training.log import TrainLog, write_config
+from vita_bench.training.privileged import pretrain_trunk
 from vita_bench.training.rundir import check_run_directory
 from vita_bench.training.schedule import make_optimizer, warmup_cosine
 
@@ -205,9 +206,9 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
     runner = build_runner(spec.policy, spec.task, spec.obs_mode, stats, config=config).to(device)
     seed_rank(spec.seed, world.rank)  # after the weights: the ranks build the same model, then draw their own noise
     policy = runner.policy
-    features = training_features(runner, store, progress, say)  # None unless the image trunk is frozen
-    sampler = WindowSampler(store, spec.obs_mode, policy.spec.horizon, policy.spec.n_action_steps, features=features)
-    check_full_batches(len(sampler), spec.batch_size, world.size)
+    pretrain_steps = getattr(config, "trunk_pretrain_steps", 0) if spec.obs_mode == "image" else 0
+    if pretrain_steps and not last_path.exists():  # a resumed run has its pretrained trunk in last.pt
+        pretrain_trunk(runner, store, pretrain_steps, spec.batch_size, spec.seed, progress, say)
     config_dict = dataclasses.asdict(config)
     optimizer = make_optimizer(policy)
     scheduler = warmup_cosine(optimizer, config.warmup_steps, spec.steps)
@@ -236,6 +237,10 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
             return TrainResult(run_dir, last_path, best_path if best_path.exists() else None, ckpt.best_success,
                                start, 0, 0.0)
         say(f"resuming {run_dir} from step {start} of {spec.steps}")
+    # after the resume: a frozen trunk's cache is of the checkpoint's trunk (a pretrained one)
+    features = training_features(runner, store, progress, say)  # None unless the image trunk is frozen
+    sampler = WindowSampler(store, spec.obs_mode, policy.spec.horizon, policy.spec.n_action_steps, features=features)
+    check_full_batches(len(sampler), spec.batch_size, world.size)
     if world.is_main:
         write_config(run_dir, spec, config_dict, dataclasses.asdict(options), fingerprint, world.size)
 

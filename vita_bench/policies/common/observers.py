@@ -104,9 +104,22 @@ class ImageObserver(nn.Module):
         """The trunk's (B, C, h', w') map of the normalized, cropped image; with a frozen trunk, the
         crop of the whole frame's map (``obs["features"]`` when the batch carries it)."""
         if not self.frozen:
-            return self.backbone(self.crop((obs["image"] - self.mean) / self.std))
+            return self.trunk_map(obs["image"])
         fmap = obs["features"] if "features" in obs else self.encode_frames(obs["image"])
         return self.crop(fmap, self.feature_crop_shape(fmap.shape[-2:]))
+
+    def trunk_map(self, image: torch.Tensor) -> torch.Tensor:
+        """The cropped map of frames (B, 3, H, W) in [0, 1] with gradients through the trunk, frozen
+        or not (the trunk's privileged pretraining trains it so)."""
+        if not self.frozen:
+            return self.backbone(self.crop((image - self.mean) / self.std))
+        fmap = self.backbone((image - self.mean) / self.std)
+        return self.crop(fmap, self.feature_crop_shape(fmap.shape[-2:]))
+
+    def pooled(self, fmap: torch.Tensor) -> torch.Tensor:
+        """A feature map -> the image features (B, 512) the vector mode concatenates after the state
+        (the channel mean where the observer has no pooling of its own)."""
+        return self.pool(fmap) if self.pool is not None else fmap.mean(dim=(2, 3))
 
     @torch.no_grad()
     def encode_frames(self, image: torch.Tensor) -> torch.Tensor:
@@ -126,8 +139,7 @@ class ImageObserver(nn.Module):
                 fmap = self.project(fmap)
             tokens = F.adaptive_avg_pool2d(fmap, 3).flatten(2).transpose(1, 2)
             return torch.cat([self.state_token(state).unsqueeze(1), tokens], dim=1)
-        features = self.pool(fmap) if self.pool is not None else fmap.mean(dim=(2, 3))
-        return torch.cat([state, features], dim=-1)
+        return torch.cat([state, self.pooled(fmap)], dim=-1)
 
 
 class StateObserver(nn.Module):
