@@ -122,3 +122,14 @@ def test_cpu_pretrained_preset_is_the_cpu_one_with_a_frozen_imagenet_trunk():
         assert (pretrained.vision_backbone, pretrained.backbone_weights, pretrained.frozen_backbone) == (
             "efficientnet_lite0", "imagenet", True)
         assert pretrained.image_size == cpu.image_size == "cpu" and pretrained.lr == cpu.lr
+
+
+def test_cpu_pretrained_image_runs_take_the_cpu_image_budget():
+    from vita_bench.envs import get_task
+    from vita_bench.pipeline import plan_run
+
+    pretrained = plan_run("CloseBox", "vita", "image", preset="cpu-pretrained")
+    cpu = plan_run("CloseBox", "vita", "image", preset="cpu")
+    assert pretrained.spec.steps == cpu.spec.steps == get_task("CloseBox").cpu_image_steps
+    assert pretrained.spec.batch_size == cpu.spec.batch_size
+    assert pretrained.spec.demos == cpu.spec.demos and pretrained.spec.name != cpu.spec.name
