@@ -112,7 +112,7 @@ def test_evaluation_encodes_live_frames_with_the_cropped_share(saved_store):
     assert fmap.shape[-2:] == (21, 21)  # 84/96 of the 24x24 map
 
 
-def test_cpu_pretrained_preset_is_the_cpu_one_with_a_frozen_imagenet_trunk():
+def test_cpu_pretrained_and_privileged_presets_are_the_cpu_one_with_another_trunk():
     from vita_bench.policies.config import build_config
     from vita_bench.policies.registry import load_policy_class
 
@@ -122,14 +122,18 @@ def test_cpu_pretrained_preset_is_the_cpu_one_with_a_frozen_imagenet_trunk():
         assert (pretrained.vision_backbone, pretrained.backbone_weights, pretrained.frozen_backbone) == (
             "efficientnet_lite0", "imagenet", True)
         assert pretrained.image_size == cpu.image_size == "cpu" and pretrained.lr == cpu.lr
+        privileged = build_config(config_class, "cpu-privileged")
+        assert (privileged.vision_backbone, privileged.trunk_pretrain_steps, privileged.frozen_backbone) == (
+            cpu.vision_backbone, 1000, True)
 
 
-def test_cpu_pretrained_image_runs_take_the_cpu_image_budget():
+def test_cpu_trunk_presets_take_the_cpu_image_budget():
     from vita_bench.envs import get_task
     from vita_bench.pipeline import plan_run
 
-    pretrained = plan_run("CloseBox", "vita", "image", preset="cpu-pretrained")
     cpu = plan_run("CloseBox", "vita", "image", preset="cpu")
-    assert pretrained.spec.steps == cpu.spec.steps == get_task("CloseBox").cpu_image_steps
-    assert pretrained.spec.batch_size == cpu.spec.batch_size
-    assert pretrained.spec.demos == cpu.spec.demos and pretrained.spec.name != cpu.spec.name
+    for preset in ("cpu-pretrained", "cpu-privileged"):
+        other = plan_run("CloseBox", "vita", "image", preset=preset)
+        assert other.spec.steps == cpu.spec.steps == get_task("CloseBox").cpu_image_steps
+        assert other.spec.batch_size == cpu.spec.batch_size
+        assert other.spec.demos == cpu.spec.demos and other.spec.name != cpu.spec.name

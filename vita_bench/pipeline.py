@@ -35,7 +35,7 @@ from vita_bench.errors import UsageError
 from vita_bench.evaluation.evaluate import EvalResult, evaluate_checkpoint
 from vita_bench.evaluation.rollout import run_episodes
 from vita_bench.leaderboard.results import append_result, check_store
-from vita_bench.policies.config import PRETRAINED_PRESET, build_config, canonical_overrides, canonical_preset
+from vita_bench.policies.config import CPU_RECIPE_PRESETS, build_config, canonical_overrides, canonical_preset
 from vita_bench.policies.registry import load_policy_class
 from vita_bench.policies.runner import camera_size
 from vita_bench.runspec import DemoSpec, EvalProtocol, RunSpec
@@ -92,7 +92,7 @@ def plan_run(
 
     Without ``steps``, ``batch_size`` and ``demo_episodes``: the task's default budget, batch 128 and
     the paper's demo count, or under the CPU image recipe (``preset="cpu"`` with images) the family's
-    ``cpu_image_steps`` and batch :data:`CPU_IMAGE_BATCH_SIZE` (``cpu-pretrained`` too), or under the CPU
+    ``cpu_image_steps`` and batch :data:`CPU_IMAGE_BATCH_SIZE` (``cpu-pretrained`` and ``cpu-privileged`` too), or under the CPU
     state recipe (``preset="cpu"`` with state) the task's ``cpu_state_budget`` where it has one."""
     task_spec = get_task(task)
     check_obs_mode(obs_mode)
@@ -107,7 +107,7 @@ def plan_run(
     images = obs_mode == "image"
     size = camera_size(task_spec.name, config) if images else None
     size = size if size != task_spec.image_size else None  # the task's own size keeps older run ids
-    cpu_recipe = preset in ("cpu", PRETRAINED_PRESET)  # cpu-pretrained is the cpu recipe with another trunk
+    cpu_recipe = preset in CPU_RECIPE_PRESETS  # cpu-pretrained and cpu-privileged: the cpu recipe, another trunk
     cpu_images = images and cpu_recipe
     budget = task_spec.state_budget if cpu_recipe and not images else None
     store = None

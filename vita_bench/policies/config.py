@@ -142,9 +142,19 @@ PRETRAINED_IMAGE_RECIPE: dict[str, Any] = {
 trunk (offline weights, ``vita-bench[pretrained]``) whose maps of the demo frames are cached."""
 
 
-def with_pretrained_preset(presets: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
-    """``presets`` plus ``cpu-pretrained``: the ``cpu`` preset with :data:`PRETRAINED_IMAGE_RECIPE`."""
-    return {**presets, PRETRAINED_PRESET: {**presets["cpu"], **PRETRAINED_IMAGE_RECIPE}}
+PRIVILEGED_PRESET = "cpu-privileged"
+PRIVILEGED_IMAGE_RECIPE: dict[str, Any] = {"trunk_pretrain_steps": 1000, "frozen_backbone": True}
+"""What the ``cpu-privileged`` preset changes in the ``cpu`` one: the conv trunk first learns to regress
+``environment_state`` from the demo frames (1000 steps), then is frozen and its maps cached."""
+CPU_RECIPE_PRESETS = ("cpu", PRETRAINED_PRESET, PRIVILEGED_PRESET)
+"""The presets that take the CPU image (and state) recipe's budget: ``cpu`` and its two trunk variants."""
+
+
+def with_trunk_presets(presets: dict[str, dict[str, Any]]) -> dict[str, dict[str, Any]]:
+    """``presets`` plus ``cpu-pretrained`` and ``cpu-privileged``: the ``cpu`` preset with
+    :data:`PRETRAINED_IMAGE_RECIPE` or :data:`PRIVILEGED_IMAGE_RECIPE`."""
+    return {**presets, PRETRAINED_PRESET: {**presets["cpu"], **PRETRAINED_IMAGE_RECIPE},
+            PRIVILEGED_PRESET: {**presets["cpu"], **PRIVILEGED_IMAGE_RECIPE}}
 
 
 BACKBONES = ("resnet18", "conv", "efficientnet_lite0")

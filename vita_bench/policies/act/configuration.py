@@ -11,7 +11,7 @@ from vita_bench.policies.config import (
     check_choice,
     check_nonnegative,
     check_positive,
-    with_pretrained_preset,
+    with_trunk_presets,
 )
 
 
@@ -54,7 +54,7 @@ class ACTConfig(PolicyConfig):
     kl_weight: float = 10.0
     """Weight of the KL term."""
 
-    presets: ClassVar[dict[str, dict[str, Any]]] = with_pretrained_preset({
+    presets: ClassVar[dict[str, dict[str, Any]]] = with_trunk_presets({
         "cpu": {
             **CPU_IMAGE_RECIPE,
             "backbone_lr_scale": 1.0,  # the CPU recipe's conv trunk learns from scratch

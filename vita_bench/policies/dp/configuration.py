@@ -12,7 +12,7 @@ from vita_bench.policies.config import (
     check_choice,
     check_nonnegative,
     check_positive,
-    with_pretrained_preset,
+    with_trunk_presets,
 )
 
 
@@ -50,7 +50,7 @@ class DPConfig(PolicyConfig):
     mask_loss_for_padding: bool = False
     """Leave the padded steps past an episode's end out of the loss."""
 
-    presets: ClassVar[dict[str, dict[str, Any]]] = with_pretrained_preset({
+    presets: ClassVar[dict[str, dict[str, Any]]] = with_trunk_presets({
         "cpu": {
             **CPU_IMAGE_RECIPE,
             "backbone_lr_scale": 1.0,  # the CPU recipe's conv trunk learns from scratch

@@ -10,7 +10,7 @@ from vita_bench.policies.config import (
     PolicyConfig,
     check_nonnegative,
     check_positive,
-    with_pretrained_preset,
+    with_trunk_presets,
 )
 
 VARIANTS = ("transformer", "mlp", "unet", "cross")
@@ -53,7 +53,7 @@ class FMConfig(PolicyConfig):
     """GroupNorm groups of the U-Net."""
 
     variants: ClassVar[tuple[str, ...]] = VARIANTS
-    presets: ClassVar[dict[str, dict[str, Any]]] = with_pretrained_preset({
+    presets: ClassVar[dict[str, dict[str, Any]]] = with_trunk_presets({
         "cpu": {
             **CPU_IMAGE_RECIPE,
             "hidden_dim": 128,

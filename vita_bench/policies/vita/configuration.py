@@ -10,7 +10,7 @@ from vita_bench.policies.config import (
     PolicyConfig,
     check_nonnegative,
     check_positive,
-    with_pretrained_preset,
+    with_trunk_presets,
 )
 
 VARIANTS = ("mlp", "grid")
@@ -64,7 +64,7 @@ class VITAConfig(PolicyConfig):
     """Weight of the KL term (``variational`` only)."""
 
     variants: ClassVar[tuple[str, ...]] = VARIANTS
-    presets: ClassVar[dict[str, dict[str, Any]]] = with_pretrained_preset({
+    presets: ClassVar[dict[str, dict[str, Any]]] = with_trunk_presets({
         # The quick main job: 10000 PushT steps of batch 128, 9-12 minutes on a 2-core CPU.
         "cpu": {
             **CPU_IMAGE_RECIPE,
