@@ -13,6 +13,7 @@ from helpers.stores import random_walk_store
 
 from vita_bench import pipeline
 from vita_bench.cli import main
+from vita_bench.errors import UsageError
 from vita_bench.leaderboard.schema import EPISODE_COLUMNS, RESULT_COLUMNS
 from vita_bench.training import trainer
 from vita_bench.training.checkpoint import FORMAT_VERSION, Checkpoint
@@ -199,6 +200,23 @@ def test_checkpoint_version_and_resume_mismatches_give_one_line(workdir, pusht_s
     assert main(args) == 2
     line = one_error_line(capsys)
     assert "belongs to another run" in line and "differs in demos" in line
+
+
+def test_a_checkpoint_saved_before_a_config_field_existed_still_resumes(workdir, pusht_store_path):
+    from vita_bench.training.checkpoint import config_from_dict
+    from vita_bench.policies.registry import load_policy_class
+    from vita_bench.training.trainer import check_resumable
+
+    assert main(["train", *vita_state(pusht_store_path, 2, "--eval-every", "0")]) == 0
+    last = next((workdir / "runs" / "PushT").iterdir()) / "last.pt"
+    ckpt = Checkpoint.load(last)
+    config = config_from_dict(load_policy_class("vita").config_class, ckpt.config)
+    earlier = {k: v for k, v in ckpt.config.items() if k not in ("frozen_backbone", "trunk_pretrain_steps")}
+    check_resumable(dataclasses.replace(ckpt, config=earlier), ckpt.run, config, ckpt.demo_fingerprint, ckpt.stats,
+                    last.parent)  # the fields it lacks are at their defaults now: the same config
+    with pytest.raises(UsageError, match="trained with another policy config"):
+        check_resumable(dataclasses.replace(ckpt, config={**earlier, "lr": 0.5}), ckpt.run, config,
+                        ckpt.demo_fingerprint, ckpt.stats, last.parent)
 
 
 def test_eval_checkpoint_infers_and_checks_policy_task_and_obs(workdir, pusht_store_path, capsys):

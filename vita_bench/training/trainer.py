@@ -131,12 +131,24 @@ def _set_rng_state(state: dict, device: torch.device) -> None:
         torch.cuda.set_rng_state_all(state["cuda"])
 
 
-def check_resumable(ckpt: Checkpoint, spec: RunSpec, config: dict, store_fingerprint: str, stats: dict,
+def with_new_fields(saved: dict, config) -> dict:
+    """A config saved by an earlier version, with the fields added since at their defaults: what that
+    version did (a new field's default keeps the old behaviour), so its run resumes."""
+    out = dict(saved)
+    for f in dataclasses.fields(config):
+        if f.name not in out and f.default is not dataclasses.MISSING:
+            out[f.name] = f.default
+        elif f.name not in out and f.default_factory is not dataclasses.MISSING:
+            out[f.name] = f.default_factory()
+    return out
+
+
+def check_resumable(ckpt: Checkpoint, spec: RunSpec, config, store_fingerprint: str, stats: dict,
                     run_dir: Path) -> None:
     """Refuse, with one line, to continue a checkpoint under another run, config or demo set."""
     if ckpt.run != spec:
         raise UsageError(spec.mismatch(ckpt.run, f"{run_dir}/last.pt"))
-    if ckpt.config != config:
+    if with_new_fields(ckpt.config, config) != dataclasses.asdict(config):
         raise UsageError(f"{run_dir}/last.pt was trained with another policy config (the defaults changed?); "
                          "pick another --run-dir")
     if ckpt.demo_fingerprint != store_fingerprint or ckpt.stats != stats:
@@ -219,7 +231,7 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
 
     if last_path.exists():
         ckpt = Checkpoint.load(last_path)
-        check_resumable(ckpt, spec, config_dict, fingerprint, stats, run_dir)
+        check_resumable(ckpt, spec, config, fingerprint, stats, run_dir)
         runner.load_state_dict(ckpt.model)
         try:
             optimizer.load_state_dict(ckpt.optimizer)
