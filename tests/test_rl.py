@@ -38,7 +38,7 @@ def test_ppo_on_state_and_pixels_trains_saves_and_gets_a_row(workdir, capsys):
     capsys.readouterr()
     # the same flags name the same run: found complete, evaluated again, not retrained
     assert main(["rl", "--algo", "ppo", "--task", "PushT", *TINY_PPO, "--set", "n_timesteps=256", *QUICK]) == 0
-    assert "not retraining" in capsys.readouterr().out
+    assert "training it for" not in capsys.readouterr().out
 
 
 def test_hyperparameters_come_from_the_yaml_and_set_changes_the_run():

@@ -216,7 +216,7 @@ def test_a_repeated_or_resumed_run_with_the_same_seed_is_the_same_run(workdir, v
     assert all(torch.equal(first.model[k], again.model[k]) for k in first.model)
     assert "replay buffer seeded with" in capsys.readouterr().out
     assert main([*flags, "--run-dir", "first"]) == 0  # run again: found complete, not retrained
-    assert "not retraining" in capsys.readouterr().out
+    assert "training it for" not in capsys.readouterr().out
     assert Checkpoint.load(workdir / "first" / "last.pt").model.keys() == first.model.keys()
 
 

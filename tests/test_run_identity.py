@@ -203,8 +203,8 @@ def test_checkpoint_version_and_resume_mismatches_give_one_line(workdir, pusht_s
 
 
 def test_a_checkpoint_saved_before_a_config_field_existed_still_resumes(workdir, pusht_store_path):
-    from vita_bench.training.checkpoint import config_from_dict
     from vita_bench.policies.registry import load_policy_class
+    from vita_bench.training.checkpoint import config_from_dict
     from vita_bench.training.trainer import check_resumable
 
     assert main(["train", *vita_state(pusht_store_path, 2, "--eval-every", "0")]) == 0

@@ -22,7 +22,7 @@ import importlib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 import torch
 
@@ -50,15 +50,29 @@ CPU_IMAGE_BATCH_SIZE = 64
 """Batch of the CPU image recipe (``--preset cpu`` with images) when none is given."""
 
 
+class RunPlan(Protocol):
+    """A planned run :func:`ensure_checkpoint` completes: an imitation run (:class:`PlannedRun`) or an
+    RL run (:class:`vita_bench.rl.train.RLRun`). Its identity names its directory in a workspace."""
+
+    spec: RunSpec
+
+    def train_into(self, workspace: Workspace, execution: Execution, options: TrainOptions) -> Path:
+        """Train (or resume) the run in its directory; returns its complete ``last.pt``."""
+        ...
+
+
 @dataclass
 class PlannedRun:
-    """A validated run: its identity and its policy config."""
+    """A validated imitation run: its identity and its policy config."""
 
     spec: RunSpec
     config: Any
     store: EpisodeStore | None = field(default=None, repr=False)
     """An explicit store (``--demos-path``), loaded and checked while planning; ``None``: scripted
     demos under the data root."""
+
+    def train_into(self, workspace: Workspace, execution: Execution, options: TrainOptions) -> Path:
+        return train(self, workspace, options, execution).last
 
 
 @dataclass
@@ -257,15 +271,17 @@ def prepare_ranks(run: PlannedRun, nproc: int, workspace: Workspace, execution: 
     check_full_batches(windows, run.spec.batch_size, nproc)
 
 
-def ensure_checkpoint(run: PlannedRun, workspace: Workspace, options: TrainOptions, execution: Execution) -> Path:
-    """The run's complete ``last.pt``; trains the run (saying so, with its budget) when it has none."""
+def ensure_checkpoint(run: RunPlan, workspace: Workspace, options: TrainOptions, execution: Execution) -> Path:
+    """The run's complete ``last.pt``, imitation or RL alike; trains the run (saying so, with its
+    budget) when it has none. ``options`` are the imitation trainer's (an RL run's own are its
+    hyperparameters)."""
     directory = workspace.run_directory(run.spec)
     last = complete_checkpoint(run.spec, directory)
     if last is not None:
         return last
     execution.say(f"run {run.spec.run_id} has no complete checkpoint under {directory}: training it for "
                   f"{run.spec.steps} steps")
-    return train(run, workspace, options, execution).last
+    return run.train_into(workspace, execution, options)
 
 
 def imports_checkpoints(policy: str) -> bool:

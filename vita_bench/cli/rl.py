@@ -18,8 +18,9 @@ from vita_bench.cli.options import (
 def cmd_rl(args) -> int:
     from vita_bench import pipeline
     from vita_bench.policies.runner import resolve_device
-    from vita_bench.rl.train import plan_rl, train_rl
+    from vita_bench.rl.train import plan_rl
     from vita_bench.runspec import EvalProtocol
+    from vita_bench.training.trainer import TrainOptions
 
     protocol = EvalProtocol(episodes=args.episodes, eval_seed=args.eval_seed, checkpoint="last")
     run = plan_rl(args.task, args.algo, args.obs, args.seed, parse_overrides(args.set), args.residual_over,
@@ -28,11 +29,8 @@ def cmd_rl(args) -> int:
     pipeline.check_results(workspace.results)
     execution = pipeline.Execution(envs=args.envs, vectorization=args.vectorization,
                                    device=resolve_device(args.device), progress=not args.quiet)
-    result = train_rl(run, workspace.run_directory(run.spec), execution.device, execution.progress, execution.say)
-    if result.trained:
-        print(f"trained {run.spec.steps} steps in {result.seconds:.0f} s ({result.cpu_seconds:.0f} CPU s); "
-              f"checkpoint {result.checkpoint}")
-    evaluated = pipeline.evaluate(result.checkpoint, protocol, execution)
+    checkpoint = pipeline.ensure_checkpoint(run, workspace, TrainOptions(), execution)
+    evaluated = pipeline.evaluate(checkpoint, protocol, execution)
     path, outputs = pipeline.record(evaluated, workspace.results)
     print_row(evaluated.row)
     print_measurements(evaluated.row)

@@ -69,6 +69,13 @@ class RLRun:
     demos: tuple = ()
     """A residual run's demo episodes for its replay buffer (store episodes); empty: none."""
 
+    def train_into(self, workspace, execution, options=None) -> Path:
+        """:func:`train_rl` in the run's directory of ``workspace``, as ``execution`` says (device,
+        progress, reporter): the :class:`vita_bench.pipeline.RunPlan` protocol. ``options`` (the
+        imitation trainer's) do not apply: an RL run's are its hyperparameters."""
+        return train_rl(self, workspace.run_directory(self.spec), execution.device, execution.progress,
+                        execution.say).checkpoint
+
 
 @dataclass
 class RLResult:
@@ -236,6 +243,7 @@ def train_rl(run: RLRun, directory: str | Path, device: torch.device = torch.dev
     seconds, cpu_seconds = time.perf_counter() - t0, time.process_time() - cpu0
     last = save_checkpoint(run, model, venv, directory, "last.pt")
     venv.close()
+    say(f"trained {spec.steps} steps in {seconds:.0f} s ({cpu_seconds:.0f} CPU s); checkpoint {last}")
     return RLResult(last, True, seconds, cpu_seconds)
 
 
