@@ -34,7 +34,7 @@ from vita_bench.policies.runner import PolicyRunner, build_runner
 from vita_bench.progress import progress_bar
 from vita_bench.runspec import RunSpec
 from vita_bench.threads import compute_threads
-from vita_bench.training.checkpoint import Checkpoint
+from vita_bench.training.checkpoint import Checkpoint, config_from_dict
 from vita_bench.training.distributed import World, check_batch_size, check_full_batches, data_parallel, join, seed_rank
 from vita_bench.training.ema import EMA
 from vita_bench.training.feature_cache import training_features
@@ -131,24 +131,14 @@ def _set_rng_state(state: dict, device: torch.device) -> None:
         torch.cuda.set_rng_state_all(state["cuda"])
 
 
-def with_new_fields(saved: dict, config) -> dict:
-    """A config saved by an earlier version, with the fields added since at their defaults: what that
-    version did (a new field's default keeps the old behaviour), so its run resumes."""
-    out = dict(saved)
-    for f in dataclasses.fields(config):
-        if f.name not in out and f.default is not dataclasses.MISSING:
-            out[f.name] = f.default
-        elif f.name not in out and f.default_factory is not dataclasses.MISSING:
-            out[f.name] = f.default_factory()
-    return out
-
-
 def check_resumable(ckpt: Checkpoint, spec: RunSpec, config, store_fingerprint: str, stats: dict,
                     run_dir: Path) -> None:
     """Refuse, with one line, to continue a checkpoint under another run, config or demo set."""
     if ckpt.run != spec:
         raise UsageError(spec.mismatch(ckpt.run, f"{run_dir}/last.pt"))
-    if with_new_fields(ckpt.config, config) != dataclasses.asdict(config):
+    # the saved config read as a checkpoint is read for evaluation: fields added since take their
+    # defaults (what the earlier version did), so a run saved before them resumes
+    if dataclasses.asdict(config_from_dict(type(config), ckpt.config, f"{run_dir}/last.pt")) != dataclasses.asdict(config):
         raise UsageError(f"{run_dir}/last.pt was trained with another policy config (the defaults changed?); "
                          "pick another --run-dir")
     if ckpt.demo_fingerprint != store_fingerprint or ckpt.stats != stats:
