@@ -53,8 +53,8 @@ def _pretrain(runner, store, steps, batch_size, seed, progress, say) -> float:
         p.requires_grad_(True)
     probe = observer.pooled(observer.trunk_map(torch.zeros(1, 3, *images.shape[1:3], device=runner.device)))
     head = nn.Linear(probe.shape[-1], target.shape[-1]).to(runner.device)
-    params = [p for p in [*observer.backbone.parameters(), *(observer.pool.parameters() if observer.pool else []),
-                          *head.parameters()]]
+    params = [*observer.backbone.parameters(), *(observer.pool.parameters() if observer.pool else []),
+              *head.parameters()]
     optimizer = torch.optim.AdamW(params, lr=config.lr, weight_decay=config.weight_decay)
     schedule = warmup_cosine(optimizer, min(config.warmup_steps, steps // 10), steps)
     was_training = observer.training

@@ -105,15 +105,21 @@ class ImageObserver(nn.Module):
         crop of the whole frame's map (``obs["features"]`` when the batch carries it)."""
         if not self.frozen:
             return self.trunk_map(obs["image"])
-        fmap = obs["features"] if "features" in obs else self.encode_frames(obs["image"])
-        return self.crop(fmap, self.feature_crop_shape(fmap.shape[-2:]))
+        return self.crop_map(obs["features"] if "features" in obs else self.encode_frames(obs["image"]))
 
     def trunk_map(self, image: torch.Tensor) -> torch.Tensor:
         """The cropped map of frames (B, 3, H, W) in [0, 1] with gradients through the trunk, frozen
         or not (the trunk's privileged pretraining trains it so)."""
         if not self.frozen:
-            return self.backbone(self.crop((image - self.mean) / self.std))
-        fmap = self.backbone((image - self.mean) / self.std)
+            return self.backbone(self.crop(self.normalize(image)))
+        return self.crop_map(self.backbone(self.normalize(image)))
+
+    def normalize(self, image: torch.Tensor) -> torch.Tensor:
+        """Frames in [0, 1] -> the input range the trunk was trained on."""
+        return (image - self.mean) / self.std
+
+    def crop_map(self, fmap: torch.Tensor) -> torch.Tensor:
+        """A whole frame's map cropped to the crop's share of it (a frozen trunk's crop)."""
         return self.crop(fmap, self.feature_crop_shape(fmap.shape[-2:]))
 
     def pooled(self, fmap: torch.Tensor) -> torch.Tensor:
@@ -124,7 +130,7 @@ class ImageObserver(nn.Module):
     @torch.no_grad()
     def encode_frames(self, image: torch.Tensor) -> torch.Tensor:
         """The frozen trunk's map of whole frames (B, 3, H, W) in [0, 1]: what the feature cache stores."""
-        return self.backbone((image - self.mean) / self.std)
+        return self.backbone(self.normalize(image))
 
     def feature_crop_shape(self, map_shape) -> tuple[int, int]:
         """The crop's share of the frame, applied to a map of ``map_shape`` (at least one cell)."""
