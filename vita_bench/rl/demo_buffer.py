@@ -48,21 +48,27 @@ class DemoTransitions:
         return len(self.actions)
 
 
-def demo_rewards(episode: dict[str, np.ndarray], reward: str, success_scale: float) -> np.ndarray:
-    """A successful demo's rewards under ``reward``; the last (success) step's is multiplied by
-    ``success_scale`` (``1 / (1 - gamma)`` under ``hold_success``, else 1)."""
-    steps = len(episode["action"])
-    if reward == "sparse":
-        rewards = np.zeros(steps, np.float32)
-        rewards[-1] = 1.0
-    elif reward == "env":
-        if "reward" not in episode:
-            raise UsageError("the demo store records no rewards (an older store); seed the buffer with "
-                             "reward sparse, or remake the store with `vita-bench demos`")
-        rewards = np.asarray(episode["reward"], np.float32).copy()
-    else:
+def check_demo_seeding(scale: float, reward: str, records_rewards: bool, store: str = "the demo store") -> None:
+    """What seeding a residual's buffer with demos needs, refused in one line: a residual that can
+    express a correction, and a reward the demos record (``env`` needs the store's rewards)."""
+    if scale <= 0:
+        raise UsageError("demo_episodes needs residual_scale > 0: a zero residual cannot express a demo")
+    if reward not in DEMO_REWARDS:
         raise UsageError(f"demo_episodes needs a reward the demos record; valid: {', '.join(DEMO_REWARDS)} "
-                         f"(got {reward!r})")
+                         f"(got {reward})")
+    if reward == "env" and not records_rewards:
+        raise UsageError(f"{store} records no rewards (an older store); seed the buffer with reward sparse "
+                         "(--set reward=sparse --set hold_success=false), or remake the store with `vita-bench demos`")
+
+
+def demo_rewards(episode: dict[str, np.ndarray], reward: str, success_scale: float) -> np.ndarray:
+    """A successful demo's rewards under ``reward`` (checked by :func:`check_demo_seeding`); the last
+    (success) step's is multiplied by ``success_scale`` (``1 / (1 - gamma)`` under ``hold_success``, else 1)."""
+    if reward == "sparse":
+        rewards = np.zeros(len(episode["action"]), np.float32)
+        rewards[-1] = 1.0
+    else:
+        rewards = np.asarray(episode["reward"], np.float32).copy()
     rewards[-1] *= success_scale
     return rewards
 
@@ -71,8 +77,7 @@ def residual_transitions(episodes: list[dict[str, np.ndarray]], base, scale: flo
                          success_scale: float = 1.0) -> DemoTransitions:
     """The demo ``episodes`` (store episodes) as transitions of a residual with ``scale`` over ``base``
     (:class:`~vita_bench.rl.sb3.residual.ResidualBase`)."""
-    if scale <= 0:
-        raise UsageError("demo_episodes needs residual_scale > 0: a zero residual cannot express a demo")
+    check_demo_seeding(scale, reward, all("reward" in episode for episode in episodes))
     _, half = base._half_range()
     parts: dict[str, list[np.ndarray]] = {k: [] for k in ("obs", "act", "next", "rew", "done")}
     inside = total = 0

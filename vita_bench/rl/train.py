@@ -40,7 +40,7 @@ from vita_bench.fileio import atomic_write
 from vita_bench.policies.config import canonical_overrides
 from vita_bench.progress import progress_bar
 from vita_bench.rl.agent import OFF_POLICY, residual_agent_class, zero_final_layer
-from vita_bench.rl.demo_buffer import DEMO_REWARDS, DemoSeededReplayBuffer, residual_transitions
+from vita_bench.rl.demo_buffer import DemoSeededReplayBuffer, check_demo_seeding, residual_transitions
 from vita_bench.rl.hyperparams import Hyperparameters, check_residual_use, resolve
 from vita_bench.rl.residual import BaseCheckpoint, ResidualEnv, load_base
 from vita_bench.rl.sb3.configuration import SB3Config
@@ -145,14 +145,8 @@ def _demo_episodes(task: str, hp: Hyperparameters, data_root, demos_path, say: S
         store = ensure_demos(data_root, task, DemoSpec(wanted, hp.demo_seed, images=False), say=say)
     if store.n_episodes < wanted:
         raise UsageError(f"demo_episodes {wanted}: the demo store {store.path or ''} holds only {store.n_episodes}")
-    if float(hp.values.get("residual_scale", SB3Config.residual_scale)) <= 0:
-        raise UsageError("demo_episodes needs residual_scale > 0: a zero residual cannot express a demo")
-    if hp.reward not in DEMO_REWARDS:
-        raise UsageError(f"demo_episodes needs a reward the demos record; valid: {', '.join(DEMO_REWARDS)} "
-                         f"(got {hp.reward})")
-    if hp.reward == "env" and "reward" not in store.data:
-        raise UsageError(f"the demo store {store.path or ''} records no rewards (an older store); seed the buffer "
-                         "with reward sparse (--set reward=sparse --set hold_success=false)")
+    check_demo_seeding(float(hp.values.get("residual_scale", SB3Config.residual_scale)), hp.reward,
+                       "reward" in store.data, f"the demo store {store.path or ''}")
     keys = ("agent_pos", "environment_state", "action", "reward")
     return tuple({k: v for k, v in store.episode(i).items() if k in keys} for i in range(wanted))
 
