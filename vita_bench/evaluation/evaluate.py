@@ -120,7 +120,7 @@ def evaluate_checkpoint(
         protocol_id=protocol.protocol_id, eval_checkpoint=protocol.checkpoint, episodes=result.n,
         eval_seed=protocol.eval_seed, precision=protocol.precision, runtime=protocol.runtime,
         envs=min(num_envs, protocol.episodes), vectorization=vectorization, batch_inference=batch_inference,
-        checkpoint=str(Path(checkpoint).resolve()), checkpoint_sha256=sha256, checkpoint_step=ckpt.step,  # found from any cwd
+        checkpoint=str(checkpoint.resolve()), checkpoint_sha256=sha256, checkpoint_step=ckpt.step,  # found from any cwd
         successes=successes, success_rate=successes / result.n, success_ci_low=low, success_ci_high=high,
         best_success_rate=ckpt.best_success, best_success_episodes=ckpt.best_episodes or None,
         best_success_step=ckpt.best_step,
