@@ -139,20 +139,21 @@ def load_policy(checkpoint: str | Path, device: str = "cpu", precision: str = "f
 
     ``precision``: ``fp32``, ``bf16`` or ``int8`` (see :mod:`vita_bench.policies.precision`).
     ``runtime``: ``eager``, ``compile`` or ``onnx`` (see :mod:`vita_bench.policies.runtimes`; an
-    ONNX graph is exported at the first prediction and cached beside the checkpoint).
+    ONNX graph is exported at the first prediction and cached beside the checkpoint; at ``int8``
+    it is quantized by ONNX Runtime, calibrated on the task's expert observations).
     """
     from vita_bench.evaluation.evaluate import file_sha256
-    from vita_bench.policies.precision import apply_precision, check_precision
+    from vita_bench.policies.precision import check_precision
     from vita_bench.policies.runner import resolve_device
-    from vita_bench.policies.runtimes import ExportCache, apply_runtime, check_runtime
+    from vita_bench.policies.runtimes import ExportCache, apply_inference, check_runtime
     from vita_bench.training.checkpoint import Checkpoint
 
     target = resolve_device(device)
     check_precision(precision, target)
     check_runtime(runtime, target, precision)
     ckpt = Checkpoint.load(checkpoint)
-    runner = apply_precision(ckpt.build_runner().to(target), precision)
-    runner = apply_runtime(runner, runtime, ExportCache.beside(checkpoint, file_sha256(Path(checkpoint))))
+    runner = apply_inference(ckpt.build_runner().to(target), precision, runtime,
+                             ExportCache.beside(checkpoint, file_sha256(Path(checkpoint))))
     return CheckpointPredictor(runner, ckpt.run.task, ckpt.run.obs_mode)
 
 

@@ -35,7 +35,11 @@ its reason; the ``preset`` column says which sizes a row measured.
 
 ``runtimes`` (:mod:`vita_bench.policies.runtimes`) measures the whole chunk and the head as
 ``compile`` or ``onnx`` graphs beside eager; the roofline ratio is then that runtime's head latency
-over the same roofline. A precision a runtime does not take is skipped with its reason.
+over the roofline of the row's precision. A precision a runtime does not take is skipped with its
+reason. At onnx int8 the graph is ONNX Runtime's static int8, calibrated on observations drawn
+like the timed one (fresh weights have no task to observe), and the weight bytes are those of the
+eager int8 form beside it: ``nn.Linear`` weights at one byte each, as the quantized graph holds
+them (biases and norms at four), the same bytes as the eager int8 row's.
 """
 
 from __future__ import annotations
@@ -63,9 +67,9 @@ from vita_bench.fileio import atomic_write
 from vita_bench.outputs import FIGURE_METADATA
 from vita_bench.policies.base import PolicySpec
 from vita_bench.policies.config import PAPER_PRESET, build_config, canonical_preset
-from vita_bench.policies.precision import DTYPES, check_precision, convert_policy
+from vita_bench.policies.precision import DTYPES, check_precision
 from vita_bench.policies.registry import discover, load_policy_class
-from vita_bench.policies.runtimes import ExportError, GraphEngine, check_runtime
+from vita_bench.policies.runtimes import ExportError, check_runtime, inference_form
 from vita_bench.progress import progress_bar
 from vita_bench.runspec import PRECISIONS, RUNTIMES
 from vita_bench.threads import compute_threads
@@ -172,9 +176,9 @@ def build_variant(variant: Variant, spec: PolicySpec, device: torch.device, pres
 def measure_inference(variant: Variant, spec: PolicySpec, device: torch.device, precision: str,
                       calls: int, preset: str | None = None, runtime: str = "eager") -> dict:
     """One row's inference figures: parameters, latency, memory and the head's roofline."""
-    policy = convert_policy(build_variant(variant, spec, device, preset), precision, device, allow_emulated=True)
+    policy, engine = inference_form(build_variant(variant, spec, device, preset), precision, runtime,
+                                    allow_emulated=True)
     obs = random_batch(policy.spec, 1, device, with_actions=False, dtype=DTYPES[precision])
-    engine = GraphEngine(policy, runtime, precision) if runtime != "eager" else None
     eff = measure_efficiency(policy, obs, device, calls, warmup=3, max_seconds=LATENCY_SECONDS, engine=engine)
     bandwidth = copy_bandwidth(device)
     bound_ms = 1e3 * eff.head_bytes_read / bandwidth

@@ -18,9 +18,9 @@ from vita_bench.envs import get_task
 from vita_bench.evaluation.efficiency import Efficiency, device_name, measure_efficiency
 from vita_bench.evaluation.rollout import run_episodes
 from vita_bench.leaderboard.schema import EpisodeRow, ResultRow
-from vita_bench.policies.precision import apply_precision, check_precision
+from vita_bench.policies.precision import check_precision
 from vita_bench.policies.runner import PolicyRunner
-from vita_bench.policies.runtimes import ExportCache, apply_runtime, check_runtime
+from vita_bench.policies.runtimes import ExportCache, apply_inference, check_runtime
 from vita_bench.runspec import EvalProtocol
 from vita_bench.stats import wilson_interval
 from vita_bench.threads import compute_threads
@@ -94,8 +94,8 @@ def evaluate_checkpoint(
     ckpt = Checkpoint.load(checkpoint)
     run = ckpt.run
     sha256 = file_sha256(checkpoint)
-    runner = apply_precision(ckpt.build_runner().to(device), protocol.precision)
-    runner = apply_runtime(runner, protocol.runtime, ExportCache.beside(checkpoint, sha256))
+    runner = apply_inference(ckpt.build_runner().to(device), protocol.precision, protocol.runtime,
+                             ExportCache.beside(checkpoint, sha256))
     spec = get_task(run.task)
     t0 = time.perf_counter()
     with compute_threads(device):

@@ -4,7 +4,8 @@ Both evaluations run the same seeds with the same per-episode noise streams, so 
 outcome differs differs because the runtime's chunks differ from eager's by rounding and the
 closed loop (the simulator, then the next observation) carried that difference on. The report
 states the per-episode agreement, each differing episode, and the largest chunk difference on
-observations from the checkpoint's own policy boundary (the numeric side of the same question).
+real observations at the checkpoint's policy boundary: its task's expert episodes on seeds
+:data:`CHUNK_SEED` on, apart from the int8 calibration seeds (the numeric side of the same question).
 ``scripts/runtime_parity.py`` is its command line.
 """
 
@@ -15,9 +16,10 @@ from pathlib import Path
 
 import torch
 
-from vita_bench.evaluation.evaluate import EvalResult, evaluate_checkpoint, sample_observation
+from vita_bench.evaluation.evaluate import EvalResult, evaluate_checkpoint
 from vita_bench.policies import noise
-from vita_bench.policies.runtimes import ExportCache, apply_runtime
+from vita_bench.policies.runtimes import ExportCache, apply_inference
+from vita_bench.policies.runtimes.calibration import expert_observations
 from vita_bench.runspec import EvalProtocol
 from vita_bench.training.checkpoint import Checkpoint
 
@@ -47,23 +49,24 @@ class ParityReport:
                  f"latency per chunk (batch 1): eager {self.eager_latency_ms:.2f} ms, {self.runtime} "
                  f"{self.other_latency_ms:.2f} ms"]
         if diff:
+            by = "rounding only" if self.precision == "fp32" else f"{self.precision} rounding"
             lines.append(f"differing episodes (seeds): {' '.join(map(str, diff))}; cause: the chunks differ by "
-                         "rounding only (above), which the closed loop carried into another trajectory")
+                         f"{by} (above), which the closed loop carried into another trajectory")
         return "\n".join(lines)
+
+
+CHUNK_SEED = 400_000
 
 
 @torch.no_grad()
 def chunk_difference(checkpoint: Path, runtime: str, precision: str, cache: ExportCache, rows: int = 8
                      ) -> tuple[float, float]:
-    """Largest |runtime chunk - eager fp32 chunk| and the largest |eager| entry over ``rows`` random observations."""
-    from vita_bench.policies.precision import apply_precision
-
+    """Largest |runtime chunk - eager fp32 chunk| and the largest |eager| entry over ``rows`` expert observations."""
     ckpt = Checkpoint.load(checkpoint)
-    eager = ckpt.build_runner()
-    other = apply_runtime(apply_precision(ckpt.build_runner(), precision), runtime, cache)
+    eager = ckpt.build_runner().eval()
+    other = apply_inference(ckpt.build_runner(), precision, runtime, cache)
     worst = scale = 0.0
-    for seed in range(rows):
-        obs = sample_observation(eager, seed=seed)
+    for seed, obs in enumerate(expert_observations(eager, rows, CHUNK_SEED)):
         gens = [noise.episode_generator(seed)]
         with noise.row_streams(gens):
             a = eager.policy.predict_chunk(obs)

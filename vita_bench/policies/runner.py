@@ -78,7 +78,7 @@ class PolicyRunner(nn.Module):
         """The dtype observations are cast to at the policy boundary (bf16 under that precision)."""
         self.runtime = "eager"
         self.engine = None
-        """What computes chunks when not the eager policy (set by :func:`vita_bench.policies.runtimes.apply_runtime`)."""
+        """What computes chunks when not the eager policy (set by :func:`vita_bench.policies.runtimes.apply_inference`)."""
 
     @property
     def camera_size(self) -> tuple[int, int] | None:

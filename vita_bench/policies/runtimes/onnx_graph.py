@@ -40,6 +40,12 @@ def read_info(path: Path) -> TracedPart:
     return TracedPart(meta["part"], draws, treespec_loads(meta["spec"]), meta["n_leaves"])
 
 
+def named_feeds(names, tensors) -> dict:
+    """The graph's inputs by name from the traced function's flat arguments: inputs are named
+    ``tensors_<k>`` after the k-th argument, and the exporter may drop an argument the graph does not use."""
+    return {name: tensors[int(name.rsplit("_", 1)[1])].detach().cpu().numpy() for name in names}
+
+
 class OnnxGraph:
     """An ONNX file's graph as a function of the flat inputs (:class:`TracedPart`) -> chunk tensor."""
 
@@ -65,7 +71,4 @@ class OnnxGraph:
 
     def __call__(self, *tensors: torch.Tensor) -> torch.Tensor:
         session = self.session(torch.get_num_threads())
-        # inputs are named tensors_<k> after the traced function's k-th argument; the exporter may
-        # drop an argument the graph does not use
-        feeds = {i.name: tensors[int(i.name.rsplit("_", 1)[1])].detach().cpu().numpy() for i in session.get_inputs()}
-        return torch.from_numpy(session.run(None, feeds)[0])
+        return torch.from_numpy(session.run(None, named_feeds([i.name for i in session.get_inputs()], tensors))[0])
