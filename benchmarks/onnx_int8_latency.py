@@ -1,17 +1,21 @@
-"""Batch-1 latency of the whole paper-size VITA as an ONNX graph, fp32 and statically quantized to int8.
+"""Batch-1 latency of the whole paper-size VITA as an ONNX graph, fp32 and quantized to int8.
 
-Not a runtime of the suite yet (``--runtime onnx`` takes fp32 only): this measures whether ONNX
-Runtime's static int8 quantization (QDQ, per-channel int8 weights, uint8 activations with
-``reduce_range`` for CPUs without VNNI) is worth building. The bench's ``VITA MLP`` variant (ResNet-18
+This probe showed ONNX Runtime's int8 worth building; it is now the suite's ``--runtime onnx
+--precision int8`` (:mod:`vita_bench.policies.runtimes.int8_graph`, whose quantization this script
+calls: convolutions static with ``reduce_range`` for CPUs without VNNI, matrix products dynamic;
+the first probe quantized every operator statically). The bench's ``VITA MLP`` variant (ResNet-18
 on the paper's 240x320 camera cropped to 224x308, D = S = 21) is built with fresh weights, traced
 as the ``onnx`` runtime traces it, exported, calibrated on ``--calibration`` random observations
-and quantized; then eager fp32, ONNX fp32 and ONNX int8 are timed interleaved, one thread each.
+(fresh weights have no task to observe; a checkpoint's graph is calibrated on its task's expert
+observations) and quantized; then eager fp32, ONNX fp32 and ONNX int8 are timed interleaved call
+by call, one thread each (the bench, ``vita-bench bench --runtime eager,onnx --precision
+fp32,int8``, times one row after the other).
 
     python benchmarks/onnx_int8_latency.py --calls 10 --calibration 8
 
 Prints the median latencies, the ratios to eager and the largest chunk difference of int8 against
-ONNX fp32 on one held-out observation. Fresh weights say nothing about success: an int8 policy
-needs its success parity measured on a trained checkpoint before it can be offered. Needs the
+ONNX fp32 on one held-out observation. Fresh weights say nothing about success: the success parity
+of int8 on a trained checkpoint is in docs/results/2026-12-17-inference-runtimes.md. Needs the
 ``onnx`` extra. Run it with nothing else on the machine: the figures are wall-clock times.
 """
 
@@ -34,12 +38,11 @@ def main() -> None:
     args = p.parse_args()
 
     import onnxruntime as ort
-    from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
-    from onnxruntime.quantization.shape_inference import quant_pre_process
 
     from vita_bench.evaluation import bench
     from vita_bench.policies import noise
     from vita_bench.policies.runtimes.graph import trace_part
+    from vita_bench.policies.runtimes.int8_graph import quantize_int8
     from vita_bench.policies.runtimes.onnx_graph import write_onnx
 
     torch.set_num_threads(1)
@@ -67,23 +70,14 @@ def main() -> None:
         return ort.InferenceSession(str(path), options, providers=["CPUExecutionProvider"])
 
     with tempfile.TemporaryDirectory(prefix="vita-bench-int8-") as folder:
-        fp32_path, pre_path, int8_path = (Path(folder) / name for name in ("whole.onnx", "pre.onnx", "int8.onnx"))
+        fp32_path, int8_path = Path(folder) / "whole.onnx", Path(folder) / "int8.onnx"
         t0 = time.perf_counter()
         write_onnx(program, info, fp32_path)
         fp32 = session(fp32_path)
         export_s = time.perf_counter() - t0
 
-        class Observations(CalibrationDataReader):
-            def __init__(self):
-                self.feeds = iter([feed(fp32, 1000 + k) for k in range(args.calibration)])
-
-            def get_next(self):
-                return next(self.feeds, None)
-
         t0 = time.perf_counter()
-        quant_pre_process(str(fp32_path), str(pre_path), skip_symbolic_shape=True)
-        quantize_static(str(pre_path), str(int8_path), Observations(), quant_format=QuantFormat.QDQ, per_channel=True,
-                        reduce_range=True, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8)
+        quantize_int8(fp32_path, int8_path, [feed(fp32, 1000 + k) for k in range(args.calibration)], "vita", "whole")
         int8 = session(int8_path)
         quantize_s = time.perf_counter() - t0
 

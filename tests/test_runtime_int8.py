@@ -1,10 +1,11 @@
-"""``--runtime onnx --precision int8``: ONNX Runtime's static int8 of the exported graph, calibrated
-on the task's expert observations, cached beside the checkpoint and keyed by its calibration set.
+"""``--runtime onnx --precision int8``: ONNX Runtime's int8 of the exported graph (convolutions
+static, calibrated on the task's expert observations; matrix products dynamic), cached beside the
+checkpoint and keyed by its calibration set.
 
 Tiny policies: the shared state-PushT VITA checkpoint (its expert's episodes are the calibration
 set) and VITA on 40x40 images cropped to 32x32 (convolutions quantized too). Tolerance of int8
 chunks against eager fp32, over a few observations: max |int8 - fp32| <= 0.12 * max |fp32|
-(measured here: about 6%, the error being about the same in absolute terms whatever a chunk's size;
+(measured: a few percent, the error being about the same in absolute terms whatever a chunk's size;
 a graph that computed something else, or took other noise, would be off by the chunks' whole
 magnitude). Each export and quantization takes seconds to tens of seconds. Skipped where the ``onnx`` extra is absent.
 """
@@ -87,9 +88,12 @@ def test_int8_graph_is_cached_reused_and_keyed_by_its_calibration_set(checkpoint
     (new_int8,) = exports(checkpoint, "whole-int8")
     assert new_int8 != int8_graph_path and not int8_graph_path.exists()  # the earlier set's graph replaced
     assert exports(checkpoint, "whole") == [fp32_graph]  # the fp32 graph beside it, kept
-    default, eight = (cache.key("onnx", "int8", "whole", expert_calibration(runner, count=n).identity) for n in (16, 8))
+    def key(calibration):
+        return cache.key("onnx", "int8", "whole", {"calibration": calibration.identity, "scheme": int8_graph.SCHEME})
+
+    default, eight = key(expert_calibration(runner)), key(expert_calibration(runner, count=8))
     assert default in int8_graph_path.name and eight in new_int8.name
-    assert cache.key("onnx", "int8", "whole", expert_calibration(runner, seed=5).identity) not in (default, eight)
+    assert key(expert_calibration(runner, seed=5)) not in (default, eight)
 
 
 @torch.no_grad()
@@ -162,8 +166,8 @@ def test_a_failed_quantization_is_one_error_line_and_no_row(checkpoint, workdir,
 
 def test_onnx_takes_fp32_and_int8_and_refuses_the_rest_naming_what_is_valid(monkeypatch):
     check_runtime("onnx", CPU, "int8")
-    with pytest.raises(UsageError, match=r"--runtime onnx takes fp32 or int8 .*, not bf16; use --precision fp32 or "
-                                         r"int8, or --runtime eager/compile for bf16"):
+    with pytest.raises(UsageError, match=r"--runtime onnx takes fp32 or int8 \(quantized by ONNX Runtime\), not "
+                                         r"bf16; use --precision fp32 or int8, or --runtime eager/compile for bf16"):
         check_runtime("onnx", CPU, "bf16")
     with pytest.raises(UsageError, match="--runtime compile takes fp32 or bf16.*use --runtime eager or onnx with int8"):
         check_runtime("compile", CPU, "int8")

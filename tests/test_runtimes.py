@@ -20,6 +20,7 @@ import torch
 from helpers.cli import one_error_line
 from helpers.plug_policy import Plug
 from helpers.policy import IMAGE_SPEC, STATE_SPEC
+from torch import nn
 
 import vita_bench
 from vita_bench.cli import main
@@ -217,15 +218,21 @@ def test_bench_gives_a_row_per_runtime_and_skips_what_a_runtime_does_not_take(tm
     monkeypatch.setattr(bench, "operator_seconds", lambda device: 1e-9)  # not blanked as cache- or dispatch-bound
     efficiency.copy_bandwidth.cache_clear()
     out = tmp_path / "bench.csv"
-    assert main(["bench", "--policies", "plug", "--precision", "fp32,int8", "--runtime", "eager,onnx",
+    assert main(["bench", "--policies", "plug", "--precision", "fp32,int8,bf16", "--runtime", "eager,onnx",
                  "--image-size", "8x8", "--action-dim", "3", "--state-dim", "4", "--calls", "2", "--train-steps", "1",
                  "--batch-size", "2", "--device", "cpu", "--out", str(out)]) == 0
     efficiency.copy_bandwidth.cache_clear()
-    assert "skipped int8 with --runtime onnx: --runtime onnx exports fp32 graphs, not int8" in capsys.readouterr().out
+    assert "skipped bf16 with --runtime onnx: --runtime onnx takes fp32 or int8" in capsys.readouterr().out
     table = pd.read_csv(out)
-    assert list(zip(table.precision, table.runtime)) == [("fp32", "eager"), ("fp32", "onnx"), ("int8", "eager")]
-    onnx_row = table.iloc[1]
-    assert onnx_row.roofline_x > 0 and onnx_row.head_latency_ms > 0 and pd.isna(onnx_row.train_step_ms)
-    assert onnx_row.head_mib_read == table.iloc[0].head_mib_read  # the same weights, the same roofline
+    assert list(zip(table.precision, table.runtime)) == [("fp32", "eager"), ("fp32", "onnx"), ("int8", "eager"),
+                                                         ("int8", "onnx"), ("bf16", "eager")]
+    for onnx_row, eager_row in ((table.iloc[1], table.iloc[0]), (table.iloc[3], table.iloc[2])):
+        assert onnx_row.roofline_x > 0 and onnx_row.head_latency_ms > 0 and pd.isna(onnx_row.train_step_ms)
+        assert onnx_row.head_mib_read == eager_row.head_mib_read  # the same weights, the same roofline
+    # int8 weights at one byte each: the Linear weights' bytes a quarter of fp32's, the biases' unchanged
+    weights, biases = (sum(getattr(layer, kind).numel() for layer in (nn.Linear(4, 64), nn.Linear(64, 48)))
+                       for kind in ("weight", "bias"))
+    assert table.iloc[0].head_mib_read * 2**20 == 4 * (weights + biases)
+    assert table.iloc[3].head_mib_read * 2**20 == weights + 4 * biases
     assert main(["bench", "--policies", "plug", "--runtime", "openvino", "--device", "cpu"]) == 2
     assert "--runtime openvino: OpenVINO is not wired into this version" in one_error_line(capsys)

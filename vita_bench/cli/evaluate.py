@@ -146,7 +146,7 @@ def register(sub) -> None:
     p.add_argument("--precision", choices=PRECISIONS, default="fp32",
                    help="inference precision of rollouts and latency: fp32 (default), bf16 (CUDA or a CPU with "
                         "native bf16) or int8 (CPU: dynamic int8 Linear layers; with --runtime onnx the whole graph "
-                        "in static int8, calibrated on the task's expert observations); part of the protocol")
+                        "in int8 by ONNX Runtime, calibrated on the task's expert observations); part of the protocol")
     p.add_argument("--runtime", default="eager",
                    help="inference runtime of rollouts and latency: eager (default), compile (torch.compile with "
                         "inductor freezing) or onnx (ONNX Runtime, CPU, fp32 or int8; the 'onnx' extra; the graph is "

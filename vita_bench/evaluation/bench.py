@@ -36,7 +36,7 @@ its reason; the ``preset`` column says which sizes a row measured.
 ``runtimes`` (:mod:`vita_bench.policies.runtimes`) measures the whole chunk and the head as
 ``compile`` or ``onnx`` graphs beside eager; the roofline ratio is then that runtime's head latency
 over the roofline of the row's precision. A precision a runtime does not take is skipped with its
-reason. At onnx int8 the graph is ONNX Runtime's static int8, calibrated on observations drawn
+reason. At onnx int8 the graph is ONNX Runtime's int8, its convolutions calibrated on observations drawn
 like the timed one (fresh weights have no task to observe), and the weight bytes are those of the
 eager int8 form beside it: ``nn.Linear`` weights at one byte each, as the quantized graph holds
 them (biases and norms at four), the same bytes as the eager int8 row's.

@@ -13,8 +13,9 @@ with the same noise (see :mod:`vita_bench.policies.runtimes.graph`):
 ``onnx``
     The traced graph exported to ONNX and run by ONNX Runtime on the CPU, cached beside the
     checkpoint (:mod:`vita_bench.policies.runtimes.cache`): fp32, or at ``int8`` that graph
-    statically quantized by ONNX Runtime (:mod:`vita_bench.policies.runtimes.int8_graph`), whose
-    activation ranges are calibrated on the task's expert observations
+    quantized by ONNX Runtime (:mod:`vita_bench.policies.runtimes.int8_graph`: convolutions
+    statically, their activation ranges calibrated on the task's expert observations; matrix
+    products dynamically)
     (:mod:`vita_bench.policies.runtimes.calibration`). Needs the ``onnx`` extra
     (``pip install 'vita-bench[onnx]'``).
 
@@ -66,7 +67,7 @@ def check_runtime(runtime: str, device: torch.device, precision: str = "fp32") -
             raise UsageError(f"--runtime onnx runs on the CPU (ONNX Runtime's CPU build), not on {device.type}; "
                              "use --device cpu, or --runtime compile")
         if precision not in ONNX_PRECISIONS:
-            raise UsageError(f"--runtime onnx takes fp32 or int8 (static, calibrated on expert observations), not "
+            raise UsageError(f"--runtime onnx takes fp32 or int8 (quantized by ONNX Runtime), not "
                              f"{precision}; use --precision fp32 or int8, or --runtime eager/compile for {precision}")
     if runtime == "compile" and precision == "int8":
         raise UsageError("--runtime compile takes fp32 or bf16: int8's dynamically quantized Linear layers are "
@@ -74,7 +75,7 @@ def check_runtime(runtime: str, device: torch.device, precision: str = "fp32") -
 
 
 def quantized_by_runtime(runtime: str, precision: str) -> bool:
-    """Whether the runtime quantizes the exported fp32 graph itself (ONNX Runtime's static int8)."""
+    """Whether the runtime quantizes the exported fp32 graph itself (ONNX Runtime's int8)."""
     return runtime == "onnx" and precision == "int8"
 
 
@@ -88,6 +89,7 @@ class GraphEngine:
         if quantized_by_runtime(runtime, precision) and calibration is None:
             raise ValueError(f"--runtime {runtime} at {precision} needs a calibration set")
         self.policy, self.runtime, self.precision, self.calibration = policy, runtime, precision, calibration
+        self._observations = None  # the calibration set, made once for both parts
         self._temp = None
         if cache is None and runtime == "onnx":  # nothing to key a lasting cache by (a bench's fresh weights)
             self._temp = tempfile.TemporaryDirectory(prefix="vita-bench-onnx-")
@@ -171,19 +173,20 @@ class GraphEngine:
     def _quantized(self, part: str, sample) -> Path:
         """The int8 graph of ``part`` for this calibration set in the cache (quantized now from the
         fp32 graph if absent)."""
-        from vita_bench.policies.runtimes.int8_graph import calibration_feeds, input_names, quantize_int8
+        from vita_bench.policies.runtimes.int8_graph import SCHEME, calibration_feeds, input_names, quantize_int8
         from vita_bench.policies.runtimes.onnx_graph import read_info
 
-        identity = self.calibration.identity
+        identity = {"calibration": self.calibration.identity, "scheme": SCHEME}
         path = self.cache.path("onnx", "int8", part, ".onnx", identity)
         self.reused[part] = path.exists() and path.with_suffix(".json").exists()
         if not self.reused[part]:
             source, _ = self._exported(part, sample)
             check_writable(path)
-            feeds = calibration_feeds(self.policy, part, read_info(source), self.calibration.observations(),
-                                      input_names(source))
+            if self._observations is None:
+                self._observations = self.calibration.observations()
+            feeds = calibration_feeds(self.policy, part, read_info(source), self._observations, input_names(source))
             quantize_int8(source, path, feeds, self._name, part)
-            meta = json.loads(source.with_suffix(".json").read_text()) | {"calibration": identity}
+            meta = json.loads(source.with_suffix(".json").read_text()) | identity
             atomic_write(path.with_suffix(".json"), lambda tmp: tmp.write_text(json.dumps(meta, indent=1)))
             self._remove_stale(path)
         return path

@@ -4,7 +4,8 @@
 graph's noise draws and input structure), where ``label`` is the graph's part (``whole``,
 ``head``), followed by ``-int8`` for a quantized graph, and ``key`` hashes the checkpoint's
 SHA-256, the runtime, the precision, the torch and vita-bench versions, the graph's part and, for
-an int8 graph, its calibration set (:class:`~vita_bench.policies.runtimes.calibration.Calibration`).
+an int8 graph, its calibration set (:class:`~vita_bench.policies.runtimes.calibration.Calibration`)
+and quantization scheme (:data:`~vita_bench.policies.runtimes.int8_graph.SCHEME`).
 An unchanged checkpoint finds its graph again; a changed one (another SHA-256) or another
 calibration set gets a new key, and the graphs of the same label with other keys are removed when
 the new one is written (an fp32 graph and the int8 graph quantized from it live side by side).
@@ -36,16 +37,17 @@ class ExportCache:
         checkpoint = Path(checkpoint)
         return cls(checkpoint.parent / EXPORT_DIR, checkpoint.stem, checkpoint_sha256)
 
-    def key(self, runtime: str, precision: str, part: str, calibration: dict | None = None) -> str:
+    def key(self, runtime: str, precision: str, part: str, quantization: dict | None = None) -> str:
+        """``quantization``: what else decides a quantized graph (its calibration set and scheme)."""
         identity = {"checkpoint_sha256": self.checkpoint_sha256, "runtime": runtime, "precision": precision,
                     "torch": torch.__version__, "vita_bench": __version__, "part": part}
-        if calibration is not None:  # absent for fp32, so the keys of graphs cached before int8 stay valid
-            identity["calibration"] = calibration
+        if quantization is not None:  # absent for fp32, so the keys of graphs cached before int8 stay valid
+            identity["quantization"] = quantization
         return short_hash(identity, 12)
 
-    def path(self, runtime: str, precision: str, part: str, suffix: str, calibration: dict | None = None) -> Path:
+    def path(self, runtime: str, precision: str, part: str, suffix: str, quantization: dict | None = None) -> Path:
         label = part if precision == "fp32" else f"{part}-{precision}"
-        return self.directory / f"{self.stem}.{label}.{self.key(runtime, precision, part, calibration)}{suffix}"
+        return self.directory / f"{self.stem}.{label}.{self.key(runtime, precision, part, quantization)}{suffix}"
 
     def stale(self, keep: Path) -> list[Path]:
         """Other graphs of the same checkpoint stem and label as ``keep`` (earlier contents, versions or

@@ -1,4 +1,4 @@
-"""The observations a static int8 graph is calibrated on (its activations' ranges come from them).
+"""The observations an int8 graph is calibrated on (its static activation ranges come from them).
 
 A checkpoint's graph is calibrated on real observations of its task: the scripted expert's
 episodes on fixed seeds (:data:`CALIBRATION_SEED` on), :data:`PER_EPISODE` observations evenly

@@ -1,10 +1,17 @@
-"""Static int8 of an exported ONNX graph: calibrated, then quantized by ONNX Runtime.
+"""int8 of an exported ONNX graph by ONNX Runtime: static for convolutions, dynamic for matrix products.
 
-The settings are the ones ``benchmarks/onnx_int8_latency.py`` measured (2.6x eager fp32 for the
-paper-size VITA on a 2-core AVX2 EPYC): QDQ format, int8 weights per output channel, uint8
-activations with ranges from the calibration set (MinMax), and ``reduce_range`` (7-bit weights),
-which keeps the u8 x s8 products of CPUs without VNNI from saturating and costs little on CPUs
-with it, so one cached graph is right for any x86 CPU.
+Convolutions (the image trunk, where a paper-size policy spends its time) are quantized statically:
+QDQ format, int8 weights per output channel, uint8 activations whose ranges come from the
+calibration set (MinMax), and ``reduce_range`` (7-bit weights), which keeps the u8 x s8 products of
+CPUs without VNNI from saturating. Matrix products (MatMul, Gemm: the head, the flow's Euler steps)
+are quantized dynamically: uint8 weights per output channel, activations quantized at each call
+from their own range, and u8 x u8 products, which do not saturate on any x86 CPU. Static int8 of
+every operator (the first probe) was measured first: on a trained state PushT VITA its chunks
+differed from fp32 by up to 0.36 (chunk magnitude 2.0; median 0.11), and it succeeded on 11 of 200
+episodes where eager fp32 succeeded on 40, its fixed activation ranges failing the flow's six
+chained steps; the scheme here differed by up to 0.07 (median 0.03) on the same observations, and
+timed the paper-size VITA faster too (57 vs 61 ms, ``benchmarks/onnx_int8_latency.py``). One
+cached graph is right for any x86 CPU.
 """
 
 from __future__ import annotations
@@ -23,6 +30,11 @@ from vita_bench.policies.runtimes.onnx_graph import named_feeds
 
 NOISE_SEED = 0x1CA1
 """Calibration observation ``k`` draws its noise inputs (start noise, eval crop) from the stream of ``NOISE_SEED + k``."""
+STATIC_OPS = ("Conv",)
+DYNAMIC_OPS = ("MatMul", "Gemm")
+SCHEME = {"static": list(STATIC_OPS), "dynamic": list(DYNAMIC_OPS), "static_weights": "int8 per channel, 7-bit",
+          "dynamic_weights": "uint8 per channel", "activations": "uint8", "calibration": "minmax"}
+"""The quantization settings, part of an int8 graph's cache key: a change of them is another graph."""
 INSTEAD = "use --precision fp32 with --runtime onnx, or --precision int8 with --runtime eager"
 
 
@@ -47,18 +59,20 @@ def calibration_feeds(policy, part: str, info: TracedPart, observations, names: 
 
 
 def has_int8_weights(path: Path) -> bool:
-    """Whether any weight of the graph at ``path`` was quantized (int8 initializers are weights and
-    their zero points: activations are uint8)."""
+    """Whether any weight of the graph at ``path`` was quantized (ONNX Runtime's quantizers name a
+    quantized weight ``<weight>_quantized``)."""
     import onnx
 
-    return any(init.data_type == onnx.TensorProto.INT8 for init in onnx.load(str(path)).graph.initializer)
+    eight_bit = (onnx.TensorProto.INT8, onnx.TensorProto.UINT8)
+    return any(init.data_type in eight_bit and init.name.endswith("_quantized")
+               for init in onnx.load(str(path)).graph.initializer)
 
 
 def quantize_int8(source: Path, target: Path, feeds: list[dict], name: str, part: str) -> None:
     """The fp32 graph at ``source`` quantized to static int8 at ``target`` (written atomically),
     calibrated on ``feeds``; raises :class:`ExportError` naming the policy where it cannot be."""
     import onnxruntime
-    from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_static
+    from onnxruntime.quantization import CalibrationDataReader, QuantFormat, QuantType, quantize_dynamic, quantize_static
     from onnxruntime.quantization.shape_inference import quant_pre_process
 
     class Feeds(CalibrationDataReader):
@@ -72,13 +86,17 @@ def quantize_int8(source: Path, target: Path, feeds: list[dict], name: str, part
     with tempfile.TemporaryDirectory(prefix="vita-bench-int8-") as folder:
         prepared, quantized = Path(folder) / "prepared.onnx", Path(folder) / "int8.onnx"
         try:
-            logging.getLogger().setLevel(max(quiet, logging.ERROR))  # the quantizer's notes on each tensor it skips
+            logging.getLogger().setLevel(max(quiet, logging.ERROR))  # the quantizers' notes on each tensor they skip
             # and the sessions it opens: their notes on nodes they cannot constant-fold (as OnnxGraph's sessions)
             onnxruntime.set_default_logger_severity(3)
             # shape inference and ONNX Runtime's graph fusions first, as its quantizer asks
             quant_pre_process(str(source), str(prepared), skip_symbolic_shape=True)
-            quantize_static(str(prepared), str(quantized), Feeds(), quant_format=QuantFormat.QDQ, per_channel=True,
-                            reduce_range=True, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8)
+            convs = Path(folder) / "convs.onnx"
+            quantize_static(str(prepared), str(convs), Feeds(), quant_format=QuantFormat.QDQ, per_channel=True,
+                            reduce_range=True, activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
+                            op_types_to_quantize=list(STATIC_OPS))
+            quantize_dynamic(str(convs), str(quantized), per_channel=True, reduce_range=False,
+                             weight_type=QuantType.QUInt8, op_types_to_quantize=list(DYNAMIC_OPS))
         except Exception as exc:
             reason = (str(exc).strip().splitlines() or [""])[0][:300]
             raise ExportError(f"policy {name!r} cannot be quantized to int8 by ONNX Runtime ({part}): "
