@@ -196,6 +196,20 @@ class GraphEngine:
             old.unlink(missing_ok=True)
 
 
+def _engine(policy, device: torch.device, precision: str, runtime: str, cache: ExportCache | None,
+            calibration: Calibration | None, default_calibration) -> GraphEngine | None:
+    """The ``runtime`` engine of ``policy`` (still in fp32; ``None`` for eager), made before the policy
+    is converted to ``precision``: a graph the runtime quantizes is exported from an fp32 copy and
+    calibrated on ``calibration``, else on ``default_calibration()``."""
+    check_runtime(runtime, device, precision)
+    if runtime == "eager":
+        return None
+    if quantized_by_runtime(runtime, precision):
+        policy = copy.deepcopy(policy).eval()  # the policy itself takes the eager form of its precision
+        calibration = calibration or default_calibration()
+    return GraphEngine(policy, runtime, precision, cache, calibration)
+
+
 def inference_form(policy, precision: str, runtime: str, cache: ExportCache | None = None,
                    calibration: Calibration | None = None, allow_emulated: bool = False):
     """A bare policy (on its device) at ``precision`` (converted in place) and the ``runtime`` engine
@@ -203,13 +217,9 @@ def inference_form(policy, precision: str, runtime: str, cache: ExportCache | No
     ``None`` there takes :func:`synthetic_calibration` (fresh weights: nothing real to observe)."""
     device = next((t.device for t in policy.parameters()), torch.device("cpu"))
     check_precision(precision, device, allow_emulated)
-    check_runtime(runtime, device, precision)
-    source = policy
-    if quantized_by_runtime(runtime, precision):
-        source = copy.deepcopy(policy).eval()  # the graph is exported in fp32 and quantized by the runtime
-        calibration = calibration or synthetic_calibration(policy.spec, device)
-    policy = convert_policy(policy, precision, device, allow_emulated)
-    return policy, None if runtime == "eager" else GraphEngine(source, runtime, precision, cache, calibration)
+    engine = _engine(policy, device, precision, runtime, cache, calibration,
+                     lambda: synthetic_calibration(policy.spec, device))
+    return convert_policy(policy, precision, device, allow_emulated), engine
 
 
 def apply_inference(runner, precision: str, runtime: str, cache: ExportCache | None = None,
@@ -222,12 +232,8 @@ def apply_inference(runner, precision: str, runtime: str, cache: ExportCache | N
     (:func:`expert_calibration`).
     """
     check_precision(precision, runner.device)
-    check_runtime(runtime, runner.device, precision)
-    source = runner.policy
-    if quantized_by_runtime(runtime, precision):
-        source = copy.deepcopy(runner.policy).eval()  # exported in fp32; the runner's policy takes the int8 form
-        calibration = calibration or expert_calibration(runner)
+    runner.engine = _engine(runner.policy, runner.device, precision, runtime, cache, calibration,
+                            lambda: expert_calibration(runner))
     apply_precision(runner, precision)
     runner.runtime = runtime
-    runner.engine = None if runtime == "eager" else GraphEngine(source, runtime, precision, cache, calibration)
     return runner
