@@ -1,5 +1,5 @@
-"""The CPU state recipe's budget: `--preset cpu` with state observations trains the task's
-`cpu_state_budget` (steps, batch, demos) unless a flag says otherwise; nothing else changes."""
+"""The CPU state recipe: `--preset cpu` with state observations trains the task's `cpu_state_recipe`
+(steps, batch, demos, config settings) unless a flag says otherwise; nothing else changes."""
 
 from __future__ import annotations
 
@@ -8,10 +8,10 @@ import dataclasses
 import pytest
 
 from vita_bench.envs import get_task
-from vita_bench.envs.spec import StateBudget
+from vita_bench.envs.spec import StateRecipe
 from vita_bench.pipeline import plan_run
 
-BUDGET = StateBudget(steps=1234, batch_size=32, demos=77)
+BUDGET = StateRecipe(steps=1234, batch_size=32, demos=77, settings=(("fld_weight", "2.0"),))
 
 
 @pytest.fixture
@@ -19,7 +19,7 @@ def pusht_budget(monkeypatch):
     """PushT with a known budget (the registered one is the measured recipe's, which may change)."""
     from vita_bench.envs import registry
 
-    task = dataclasses.replace(get_task("PushT"), cpu_state_budget=BUDGET)
+    task = dataclasses.replace(get_task("PushT"), cpu_state_recipe=BUDGET)
     monkeypatch.setitem(registry.TASKS, "PushT", task)
     return task
 
@@ -44,7 +44,21 @@ def test_the_budget_is_only_the_cpu_state_recipes(pusht_budget):
 
 
 def test_registered_pusht_budget_names_the_main_job():
-    budget = get_task("PushT").cpu_state_budget
+    budget = get_task("PushT").cpu_state_recipe
     spec = plan_run("PushT", "vita", "state", "cpu").spec
     assert budget is not None and (spec.steps, spec.batch_size, spec.demos.episodes) == (
         budget.steps, budget.batch_size, budget.demos)
+
+
+def test_the_recipes_settings_join_the_config_and_the_run_identity(pusht_budget):
+    run = plan_run("PushT", "vita", "state", "cpu")
+    assert run.config.fld_weight == 2.0 and run.spec.overrides == (("fld_weight", "2.0"),)
+    own = plan_run("PushT", "vita", "state", "cpu", {"fld_weight": "0.5"})  # the user's --set wins
+    assert own.config.fld_weight == 0.5 and own.spec.overrides == ()
+    assert own.spec.run_id == plan_run("PushT", "vita", "state", "cpu", {"fld_weight": "0.5"}).spec.run_id != run.spec.run_id
+
+
+def test_the_recipes_settings_skip_policies_without_the_field_and_images(pusht_budget):
+    assert plan_run("PushT", "dp", "state", "cpu").spec.overrides == ()  # DP has no fld_weight
+    assert plan_run("PushT", "vita", "image", "cpu").config.fld_weight == 0.5
+    assert plan_run("PushT", "vita", "state").config.fld_weight == 0.5

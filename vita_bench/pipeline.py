@@ -28,6 +28,7 @@ import torch
 
 from vita_bench import recipes
 from vita_bench.datasets import scripted
+from vita_bench.datasets.action_frame import check_action_frame
 from vita_bench.datasets.observation import check_obs_mode
 from vita_bench.datasets.store import EpisodeStore
 from vita_bench.envs import get_task
@@ -107,7 +108,8 @@ def plan_run(
     Without ``steps``, ``batch_size`` and ``demo_episodes``: the task's default budget, batch 128 and
     the paper's demo count, or under the CPU image recipe (``preset="cpu"`` with images) the family's
     ``cpu_image_steps`` and batch :data:`CPU_IMAGE_BATCH_SIZE` (``cpu-pretrained`` and ``cpu-privileged`` too), or under the CPU
-    state recipe (``preset="cpu"`` with state) the task's ``cpu_state_budget`` where it has one."""
+    state recipe (``preset="cpu"`` with state) the task's ``cpu_state_recipe`` where it has one, whose
+    config settings then join ``overrides`` (and so the run's identity)."""
     task_spec = get_task(task)
     check_obs_mode(obs_mode)
     policy_class = load_policy_class(policy)
@@ -117,13 +119,17 @@ def plan_run(
                          f"`vita-bench eval --policy {policy} --checkpoint FILE --task TASK`" + trainer_hint)
     config_class = policy_class.config_class
     preset = canonical_preset(preset)
-    config = build_config(config_class, preset, overrides)
     images = obs_mode == "image"
-    size = camera_size(task_spec.name, config) if images else None
-    size = size if size != task_spec.image_size else None  # the task's own size keeps older run ids
     cpu_recipe = preset in CPU_RECIPE_PRESETS  # cpu-pretrained and cpu-privileged: the cpu recipe, another trunk
     cpu_images = images and cpu_recipe
-    budget = task_spec.state_budget if cpu_recipe and not images else None
+    budget = task_spec.state_recipe if cpu_recipe and not images else None
+    if budget:  # the recipe's settings, as --set would give them (the user's own --set wins)
+        fields = {f.name for f in dataclasses.fields(config_class)}
+        overrides = {**{k: v for k, v in budget.settings if k in fields}, **(overrides or {})}
+    config = build_config(config_class, preset, overrides)
+    check_action_frame(config, task_spec)
+    size = camera_size(task_spec.name, config) if images else None
+    size = size if size != task_spec.image_size else None  # the task's own size keeps older run ids
     store = None
     if demos_path is not None:
         store = EpisodeStore.load(demos_path, extra_cameras=False)

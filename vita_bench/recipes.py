@@ -19,6 +19,7 @@ from typing import Any, Protocol
 import numpy as np
 import torch
 
+from vita_bench.datasets.action_frame import RELATIVE_STATS_KEY
 from vita_bench.policies.config import PAPER_PRESET
 from vita_bench.policies.registry import load_policy_class
 from vita_bench.policies.runner import build_runner, camera_size
@@ -44,7 +45,8 @@ def identity_stats(task: str) -> dict:
     from vita_bench.envs import get_task
 
     t = get_task(task)
-    widths = {"agent_pos": t.state_dim, "environment_state": t.env_state_dim, "action": t.action_dim}
+    widths = {"agent_pos": t.state_dim, "environment_state": t.env_state_dim, "action": t.action_dim,
+              RELATIVE_STATS_KEY: t.action_dim}
     return {k: {"mean": [0.0] * d, "std": [1.0] * d, "min": [-1.0] * d, "max": [1.0] * d} for k, d in widths.items()}
 
 

@@ -7,13 +7,19 @@ from typing import Any
 
 
 @dataclass(frozen=True)
-class StateBudget:
-    """A CPU state recipe's training budget: what ``--preset cpu`` with state observations trains
-    when no ``--steps``, ``--batch-size`` or ``--demo-episodes`` is given (chosen from a measured search)."""
+class StateRecipe:
+    """A task's CPU state recipe, chosen from a measured search: what ``--preset cpu`` with state
+    observations trains when no ``--steps``, ``--batch-size`` or ``--demo-episodes`` is given, and the
+    policy config fields it sets (a ``--set`` of the same field wins)."""
 
     steps: int
     batch_size: int
     demos: int
+    settings: tuple[tuple[str, str], ...] = ()
+    """``(field, value)`` pairs set as ``--set field=value`` would, on policies whose config has the field."""
+
+    def settings_text(self) -> str:
+        return " ".join(f"{k}={v}" for k, v in self.settings)
 
 
 @dataclass(frozen=True)
@@ -52,8 +58,13 @@ class TaskSpec:
     """Camera size of the family's CPU image recipe (``--preset cpu``); ``None``: ``image_size``."""
     cpu_image_steps: int | None = None
     """Training budget of the CPU image recipe when none is given; ``None``: ``default_train_steps``."""
-    cpu_state_budget: StateBudget | None = None
-    """Budget of the CPU state recipe; ``None``: ``default_train_steps``, batch 128, ``paper_demos``."""
+    cpu_state_recipe: StateRecipe | None = None
+    """The CPU state recipe; ``None``: ``default_train_steps``, batch 128, ``paper_demos``, no settings."""
+    action_reference: tuple[int, ...] | None = None
+    """For each action dimension, the index of ``agent_pos`` it commands (an absolute joint or position
+    target), so that a chunk can be learned relative to the observed proprio (the policy field
+    ``action_frame="relative"``); ``None``: the actions are not targets of the proprio (robomimic's
+    OSC deltas), and the relative frame is refused."""
     extra_metrics: tuple[str, ...] = ()
     """Per-step ``info`` keys whose episode maximum the evaluator reports (e.g. ``coverage``)."""
     store_info_keys: tuple[str, ...] = ()
@@ -62,11 +73,17 @@ class TaskSpec:
     """Every camera of the scene, in the model's order (``demos --cameras all``); empty: ``camera`` only."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
 
+    def __post_init__(self) -> None:
+        ref = self.action_reference
+        if ref is not None and (len(ref) != self.action_dim or not all(0 <= i < self.state_dim for i in ref)):
+            raise ValueError(f"task {self.name}: action_reference needs one agent_pos index (0-{self.state_dim - 1}) "
+                             f"per action dimension ({self.action_dim}), got {ref}")
+
     @property
-    def state_budget(self) -> StateBudget:
-        """What ``--preset cpu`` with state observations trains: ``cpu_state_budget``, else the
+    def state_recipe(self) -> StateRecipe:
+        """What ``--preset cpu`` with state observations trains: ``cpu_state_recipe``, else the
         default budget at batch 128 on the paper's demos."""
-        return self.cpu_state_budget or StateBudget(self.default_train_steps, 128, self.paper_demos)
+        return self.cpu_state_recipe or StateRecipe(self.default_train_steps, 128, self.paper_demos)
 
     @property
     def cameras(self) -> tuple[str, ...]:

@@ -62,6 +62,11 @@ class PolicyConfig:
     trains on it, frozen with ``frozen_backbone`` (cached), else fine-tuned. 0: none."""
     eval_crop: str = "random"
     """``"random"`` as the reference code does at evaluation, or ``"center"``."""
+    action_frame: str = "absolute"
+    """``"absolute"``: chunks of the task's own actions (the paper's); ``"relative"``: each chunk is
+    learned and predicted as offsets from the proprio observed at its first step (action minus
+    ``agent_pos`` on the dimensions the task's ``action_reference`` pairs), normalized with the statistics
+    of such chunks; tasks with delta actions (robomimic) refuse it."""
     state_hidden_dim: int = 512
     """Width of the state MLP encoder (state mode)."""
     vision_backbone: str = "resnet18"
@@ -103,6 +108,7 @@ class PolicyConfig:
         if self.variants:
             check_choice(self, "variant", self.variants)
         check_choice(self, "eval_crop", ("random", "center"))
+        check_choice(self, "action_frame", ACTION_FRAMES)
         check_choice(self, "vision_backbone", BACKBONES)
         check_choice(self, "vision_pool", POOLS)
         check_choice(self, "crop_offsets", CROP_OFFSETS)
@@ -122,6 +128,7 @@ class PolicyConfig:
 
 
 OPTIMIZER_NAMES = ("adamw", "adam")
+ACTION_FRAMES = ("absolute", "relative")
 CPU_IMAGE_RECIPE: dict[str, Any] = {
     "vision_backbone": "conv",
     "conv_channels": (16, 32, 64, 64),

@@ -10,6 +10,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from vita_bench.datasets import action_frame
 from vita_bench.datasets.normalization import Normalizer
 from vita_bench.datasets.observation import check_obs_mode, state_stats
 from vita_bench.envs import get_task
@@ -68,8 +69,17 @@ class PolicyRunner(nn.Module):
         super().__init__()
         self.policy = policy
         self.spec = policy.spec
+        self.action_reference = None
+        """The ``agent_pos`` indices chunks are relative to (``action_frame="relative"``), else ``None``."""
+        action_stats = stats["action"]
+        if action_frame.is_relative(policy.config):
+            self.action_reference = get_task(self.spec.task).action_reference
+            if action_frame.RELATIVE_STATS_KEY not in stats:
+                raise UsageError("this policy predicts relative chunks (action_frame=relative), but its statistics have "
+                                 "none of relative chunks: the checkpoint was not written by vita-bench's trainer")
+            action_stats = stats[action_frame.RELATIVE_STATS_KEY]
         self.normalizer = Normalizer(
-            {"state": state_stats(stats, self.spec.obs_mode), "action": stats["action"]},
+            {"state": state_stats(stats, self.spec.obs_mode), "action": action_stats},
             mode=policy.normalization,
         )
         self.precision = "fp32"
@@ -107,7 +117,10 @@ class PolicyRunner(nn.Module):
 
     def training_batch(self, batch: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
         out = self.observation(batch)
-        out["action"] = self.normalizer.normalize("action", torch.as_tensor(batch["action"], device=self.device))
+        action = batch["action"]
+        if self.action_reference is not None:
+            action = action - action_frame.reference(batch["state"], self.action_reference)
+        out["action"] = self.normalizer.normalize("action", torch.as_tensor(action, device=self.device))
         out["action_is_pad"] = torch.as_tensor(batch["action_is_pad"], device=self.device)
         return out
 
@@ -139,7 +152,10 @@ class PolicyRunner(nn.Module):
         except Exception as exc:
             raise PluginError(f"policy {self.policy.name!r} raised during inference: {type(exc).__name__}: {exc}") from exc
         chunk = self.check_chunk(chunk, batch_size)[:, : self.spec.n_action_steps]
-        return self.normalizer.unnormalize("action", chunk.float()).cpu().numpy()
+        actions = self.normalizer.unnormalize("action", chunk.float()).cpu().numpy()
+        if self.action_reference is not None:
+            actions = actions + action_frame.reference(np.asarray(obs["state"], dtype=np.float32), self.action_reference)
+        return actions
 
 
 def build_runner(
@@ -155,6 +171,7 @@ def build_runner(
     policy_class = load_policy_class(policy_name)
     if config is None:
         config = build_config(policy_class.config_class, preset, overrides)
+    action_frame.check_action_frame(config, get_task(task))
     spec = make_policy_spec(task, obs_mode, policy_class, config)
     try:
         policy = policy_class(config, spec)

@@ -37,6 +37,7 @@ _COMMON = dict(
     family="av_aloha",
     action_dim=21,
     state_dim=21,
+    action_reference=tuple(range(21)),  # joint (and gripper) targets, in agent_pos's order
     fps=25.0 / 3.0,
     max_episode_steps=125,
     camera="zed_cam_left",

@@ -12,6 +12,7 @@ CLOSEBOX = TaskSpec(
     expert_entry_point="vita_bench.envs.closebox.expert:CloseBoxExpert",
     action_dim=9,
     state_dim=9,
+    action_reference=tuple(range(9)),  # position-actuator targets of the 7 joints and 2 fingers
     env_state_dim=8,
     fps=20.0,
     max_episode_steps=200,

@@ -1,6 +1,6 @@
 """PushT: push a T-shaped block onto a T-shaped goal region (pymunk 7)."""
 
-from vita_bench.envs.spec import StateBudget, TaskSpec
+from vita_bench.envs.spec import StateRecipe, TaskSpec
 
 PUSHT = (  # registered by vita_bench.envs.registry, which lists every task
     TaskSpec(
@@ -21,7 +21,8 @@ PUSHT = (  # registered by vita_bench.envs.registry, which lists every task
         # The main job's recipe (docs/results/2026-12-17-pusht-state-recipe.md): 1000 scripted demos
         # gave 21% against 200's 14% at 6000 steps, batch 128 beat batch 64 at equal CPU time, and
         # 8000 steps of the state VITA train in about 11 CPU minutes on the project's slower CPUs.
-        cpu_state_budget=StateBudget(steps=8000, batch_size=128, demos=1000),
+        cpu_state_recipe=StateRecipe(steps=8000, batch_size=128, demos=1000),
+        action_reference=(0, 1),  # the action is the agent's target position
         extra_metrics=("coverage",),
         store_info_keys=("state",),
     )
