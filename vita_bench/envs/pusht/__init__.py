@@ -19,9 +19,10 @@ PUSHT = (  # registered by vita_bench.envs.registry, which lists every task
         default_train_steps=10000,
         cpu_image_steps=6000,
         # The main job's recipe (docs/results/2026-12-17-pusht-state-recipe.md): 1000 scripted demos
-        # gave 21% against 200's 14% at 6000 steps, batch 128 beat batch 64 at equal CPU time, and
-        # 8000 steps of the state VITA train in about 11 CPU minutes on the project's slower CPUs.
-        cpu_state_recipe=StateRecipe(steps=8000, batch_size=128, demos=1000),
+        # gave 21% against 200's 14% at 6000 steps, batch 128 beat batch 64 at equal CPU time, 8000
+        # steps of the state VITA train in about 11 CPU minutes on the project's slower CPUs, and
+        # chunks relative to the agent reached a higher coverage than absolute ones on two seeds.
+        cpu_state_recipe=StateRecipe(steps=8000, batch_size=128, demos=1000, settings=(("action_frame", "relative"),)),
         action_reference=(0, 1),  # the action is the agent's target position
         extra_metrics=("coverage",),
         store_info_keys=("state",),
