@@ -176,10 +176,12 @@ def test_eval_without_cuda_picks_the_cpu_image_recipe_and_says_why(tmp_path, mon
 
 
 def test_state_runs_keep_their_identity():
-    """The main job's run id (README) is unchanged by the CPU image recipe."""
+    """State runs are unchanged by the CPU image recipe: the main job's run id (README) is the one its
+    recipe names, and the recipe's earlier configuration (absolute chunks) keeps the id it had."""
     run = plan_run("PushT", "vita", "state", "cpu")  # the README's main job: `eval ... --obs state --preset cpu`
     assert dataclasses.asdict(run.spec)["demos"]["image_size"] is None
-    assert run.spec.run_id == "a057c5a955"
+    assert run.spec.run_id == "2e7ca21448"
+    assert plan_run("PushT", "vita", "state", "cpu", {"action_frame": "absolute"}).spec.run_id == "a057c5a955"
 
 
 def test_paper_cost_separates_the_fixed_part_of_a_step_from_the_per_row_part():
