@@ -18,9 +18,9 @@ from vita_bench.datasets.store import EpisodeStore
 from vita_bench.envs import get_task
 from vita_bench.errors import UsageError
 from vita_bench.pipeline import plan_run
-from vita_bench.policies.registry import load_policy_class
 from vita_bench.policies.runner import build_runner
 from vita_bench.training.checkpoint import Checkpoint
+from vita_bench.training.statistics import run_stats
 
 TINY = {"latent_dim": "32", "flow_layers": "1", "decoder_blocks": "1", "state_hidden_dim": "32"}
 
@@ -45,8 +45,7 @@ def test_statistics_are_those_of_every_windows_offsets(pusht_store_path, monkeyp
 
 def relative_runner(store_path):
     run = plan_run("PushT", "vita", "state", "cpu", {**TINY, "action_frame": "relative"}, demos_path=store_path)
-    stats = action_frame.run_stats(run.store.attrs["stats"], run.store, "state", load_policy_class("vita"),
-                                   get_task("PushT"), run.config)
+    stats = run_stats(run.store, run.spec, run.config)
     return build_runner("vita", "PushT", "state", stats, config=run.config), run, stats
 
 
@@ -66,9 +65,8 @@ def test_runner_trains_on_offsets_and_acts_in_the_tasks_units(pusht_store_path):
 
 
 def test_absolute_frame_is_unchanged(pusht_store_path):
-    run = plan_run("PushT", "vita", "state", "cpu", TINY, demos_path=pusht_store_path)
-    stats = action_frame.run_stats(run.store.attrs["stats"], run.store, "state", load_policy_class("vita"),
-                                   get_task("PushT"), run.config)
+    run = plan_run("PushT", "vita", "state", "cpu", {**TINY, "action_frame": "absolute"}, demos_path=pusht_store_path)
+    stats = run_stats(run.store, run.spec, run.config)
     assert stats is run.store.attrs["stats"] and run.config.action_frame == "absolute"
     runner = build_runner("vita", "PushT", "state", stats, config=run.config)
     runner.policy.predict_chunk = lambda obs: torch.zeros(len(obs["state"]), 16, 2)

@@ -11,6 +11,7 @@ from vita_bench.pipeline import plan_run
 from vita_bench.policies.base import DEFAULT_HORIZON, PolicySpec
 from vita_bench.policies.runner import PolicyRunner, build_runner
 from vita_bench.training.checkpoint import Checkpoint
+from vita_bench.training.statistics import run_stats
 
 PAPER_SPEC = PolicySpec("ThreadNeedle", "image", 21, 21, image_shape=(3, 240, 320), crop_shape=(224, 308))
 """The paper's ThreadNeedle setting, at which Table 1 counts parameters."""
@@ -44,7 +45,7 @@ def fit(policy, batch, steps: int, lr: float, optimizer=torch.optim.AdamW) -> tu
 def checkpoint_round_trip(policy: str, overrides: dict[str, str], store_path, tmp_path) -> tuple[PolicyRunner, PolicyRunner]:
     """A state-PushT runner built from ``overrides`` and the one restored from its saved checkpoint."""
     run = plan_run("PushT", policy, "state", "cpu", overrides, demos_path=store_path)
-    stats = run.store.attrs["stats"]
+    stats = run_stats(run.store, run.spec, run.config)  # PushT's CPU state recipe: relative chunks
     runner = build_runner(policy, "PushT", "state", stats, config=run.config).eval()
     ckpt = Checkpoint(run=run.spec, config=dataclasses.asdict(run.config), stats=stats, model=runner.state_dict(),
                       step=0)

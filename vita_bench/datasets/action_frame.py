@@ -66,13 +66,3 @@ def relative_action_stats(store: EpisodeStore, obs_mode: str, horizon: int, n_ac
     std = np.sqrt(np.maximum(total_sq / count - np.square(mean), 0.0))
     return {"mean": mean.tolist(), "std": std.tolist(), "min": low.tolist(), "max": high.tolist()}
 
-
-def run_stats(stats: dict, store: EpisodeStore, obs_mode: str, policy_class, task_spec, config) -> dict:
-    """A training run's statistics: the store's, plus those of its relative chunks when ``config``
-    learns them (the policy class sets the chunking)."""
-    if not is_relative(config):
-        return stats
-    check_action_frame(config, task_spec)
-    relative = relative_action_stats(store, obs_mode, policy_class.horizon, policy_class.n_action_steps,
-                                     task_spec.action_reference)
-    return {**stats, RELATIVE_STATS_KEY: relative}

@@ -26,13 +26,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from vita_bench.datasets import action_frame
 from vita_bench.datasets.sampler import WindowSampler
 from vita_bench.datasets.store import EpisodeStore
-from vita_bench.envs import get_task
 from vita_bench.errors import PluginError, UsageError
 from vita_bench.fileio import check_writable, locked, remove_stale_temps
-from vita_bench.policies.registry import load_policy_class
 from vita_bench.policies.runner import PolicyRunner, build_runner
 from vita_bench.progress import progress_bar
 from vita_bench.runspec import RunSpec
@@ -45,6 +42,7 @@ from vita_bench.training.log import TrainLog, write_config
 from vita_bench.training.privileged import pretrain_trunk
 from vita_bench.training.rundir import check_run_directory
 from vita_bench.training.schedule import make_optimizer, warmup_cosine
+from vita_bench.training.statistics import run_stats
 
 
 @dataclass(frozen=True)
@@ -206,8 +204,7 @@ def _train(spec, config, store, run_dir, options, device, periodic_eval, progres
     last_path, best_path, log_path = run_dir / "last.pt", run_dir / "best.pt", run_dir / "train_log.csv"
     seed_everything(spec.seed)
 
-    stats = action_frame.run_stats(store.attrs["stats"], store, spec.obs_mode, load_policy_class(spec.policy),
-                                   get_task(spec.task), config)
+    stats = run_stats(store, spec, config)
     fingerprint = store.fingerprint()
     runner = build_runner(spec.policy, spec.task, spec.obs_mode, stats, config=config).to(device)
     seed_rank(spec.seed, world.rank)  # after the weights: the ranks build the same model, then draw their own noise
