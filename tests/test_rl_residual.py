@@ -82,8 +82,9 @@ def logged(predict, logs: list):
 
 @pytest.mark.xdist_group("residual_run")
 def test_a_zero_scale_residual_acts_exactly_as_its_base(residual_run, vita_checkpoint, tmp_path):
-    """Scale 0: the base's very actions, for any worker count, in evaluation, in the training
-    environment and through load_policy (the base's queue and noise run as at evaluation)."""
+    """Scale 0: the base's very actions (in the task's bounds, where the environment would clip them),
+    for any worker count, in evaluation, in the training environment and through load_policy (the
+    base's queue and noise run as at evaluation)."""
     ckpt = Checkpoint.load(residual_run[0] / "last.pt")
     ckpt.config = {**ckpt.config, "residual_scale": 0.0}
     residual = ckpt.build_runner()
@@ -94,6 +95,8 @@ def test_a_zero_scale_residual_acts_exactly_as_its_base(residual_run, vita_check
     assert result.lengths[0] > base.spec.n_action_steps > 1  # the queue is exercised
     run_episodes(logged(residual.predict_actions, corrected), "PushT", "state", episodes, seed, 2, "sync",
                  progress=False)
+    space = make_env("PushT", render_pixels=False).action_space
+    alone = [[np.clip(a, space.low, space.high) for a in actions] for actions in alone]
     for k, length in enumerate(result.lengths):  # the base's last chunk may reach past the episode's end
         assert len(corrected[k]) == length and np.array_equal(np.stack(corrected[k]), np.stack(alone[k][:length]))
     env = ExecutedActions(make_env("PushT", render_pixels=False))
@@ -115,7 +118,7 @@ def test_a_zero_scale_residual_acts_exactly_as_its_base(residual_run, vita_check
             actions.append(policy.predict(obs)[0])
             obs, *_ = env.step(actions[-1])
         sequences.append(np.stack(actions))
-    assert np.array_equal(*sequences)
+    assert np.array_equal(np.clip(sequences[0], space.low, space.high), sequences[1])
 
 
 @pytest.mark.xdist_group("residual_run")

@@ -49,7 +49,8 @@ class ExecutedActions:
 
 def test_the_bounded_residual_never_leaves_its_bound(vita_checkpoint):
     """Whatever the residual outputs (beyond [-1, 1], infinite), the executed action is within
-    scale * half_range of the base's and within the task's bounds."""
+    scale * half_range of the base's (in the task's bounds: a base may predict past them) and
+    within the task's bounds."""
     base = load_base(vita_checkpoint, "PushT", "state").residual_base()
     low, high = base.low.double(), base.high.double()
     half, scale = (high - low) / 2, 0.05
@@ -68,7 +69,7 @@ def test_the_bounded_residual_never_leaves_its_bound(vita_checkpoint):
     executed_env = ExecutedActions(env)
     env.reset(seed=3)
     for k in range(24):
-        base_action = env._base_action[0].double()
+        base_action = torch.minimum(torch.maximum(env._base_action[0].double(), low), high)
         env.step(np.full(2, (-1) ** k * 50.0, np.float32))  # far outside [-1, 1]
         moved = torch.as_tensor(executed_env.actions[-1]) - base_action
         assert torch.all(moved.abs() <= scale * half + slack)

@@ -42,8 +42,9 @@ def test_seed_loop_gives_three_runs_and_one_row_with_three_seeds(workdir, pusht_
     assert sorted(board.seeds) == [1, 1, 3]
     three = board[board.seeds == 3].iloc[0]
     assert three.seed_list == "0 1 2" and three.steps == 3 and three.episodes_per_seed == 2
-    assert set(board.overrides.fillna("")) == {"flow_layers=1 latent_dim=32 state_hidden_dim=32",
-                                               "flow_layers=1 latent_dim=32 lr=0.0003 "
+    # PushT's CPU state recipe sets action_frame=relative, which the identity names like any --set
+    assert set(board.overrides.fillna("")) == {"action_frame=relative flow_layers=1 latent_dim=32 state_hidden_dim=32",
+                                               "action_frame=relative flow_layers=1 latent_dim=32 lr=0.0003 "
                                                "state_hidden_dim=32"}
 
 
@@ -65,7 +66,8 @@ def test_spellings_of_one_value_are_one_run():
     b = pipeline.plan_run("PushT", "vita", "state", "cpu", {"lr": "0.001", "latent_dim": "64"})
     default = pipeline.plan_run("PushT", "vita", "state", "cpu", {"lr": "1e-3"})  # the cpu preset's own lr
     assert a.spec == b.spec and a.spec.run_id == b.spec.run_id
-    assert default.spec.overrides == () and default.spec.run_id != a.spec.run_id
+    assert default.spec.overrides == (("action_frame", "relative"),)  # only the task's CPU state recipe's setting
+    assert default.spec.run_id != a.spec.run_id
     seed1 = dataclasses.replace(a.spec, seed=1)
     assert seed1.config_id == a.spec.config_id and seed1.run_id != a.spec.run_id
 

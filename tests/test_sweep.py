@@ -10,6 +10,7 @@ import sys
 import pandas as pd
 import pytest
 from helpers.cli import TINY, one_error_line
+from helpers.results import sweep_status_path
 
 from vita_bench.cli import main
 from vita_bench.errors import UsageError
@@ -136,7 +137,7 @@ def test_local_ray_sweep_records_skips_and_survives_a_failing_job(local_ray, wor
     assert main(_sweep_flags(pusht_store_path, "--seeds", "0", "--set-grid", "lr=3e-4,1e30", "--retries", "0")) == 1
     assert "1 run, 0 skipped (had results), 1 failed" in capsys.readouterr().out
     assert len(read_results("results/results.csv")) == 1
-    status = pd.read_csv(next((workdir / "results" / "sweeps").glob("sweep-*[0-9a-f].csv")))
+    status = pd.read_csv(sweep_status_path(workdir))
     assert list(status.status) == ["done", "failed"] and "non-finite" in status.error.iloc[1]
 
     # A wider sweep reuses the finished job and runs only the new seed; its leaderboard averages both.

@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 from helpers.cli import TINY
 from helpers.fake_ray import fake_ray
-from helpers.results import dummy_episode, dummy_row
+from helpers.results import dummy_episode, dummy_row, sweep_status_path
 
 from vita_bench.cli import main
 from vita_bench.leaderboard.results import append_rows, read_results
@@ -39,7 +39,7 @@ def _flags(store) -> list[str]:
 
 
 def _status(workdir) -> pd.DataFrame:
-    path = next((workdir / "results" / "sweeps").glob("sweep-*[0-9a-f].csv"))
+    path = sweep_status_path(workdir)
     return pd.read_csv(path, dtype=str, keep_default_na=False)
 
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 from pathlib import Path
 
 from vita_bench.leaderboard.results import append_result
@@ -29,3 +30,10 @@ def write_store(path: str | Path, rows: int) -> Path:
     for i in range(rows):
         append_result(path, dummy_row(i), [dummy_episode(i)])
     return Path(path)
+
+
+def sweep_status_path(workdir) -> Path:
+    """The sweep's status file, ``results/sweeps/sweep-<id>.csv`` (not its ``-leaderboard.csv`` beside it)."""
+    (path,) = [p for p in (Path(workdir) / "results" / "sweeps").glob("sweep-*.csv")
+               if re.fullmatch(r"sweep-[0-9a-f]+\.csv", p.name)]
+    return path

@@ -75,8 +75,8 @@ class PolicyRunner(nn.Module):
         if action_frame.is_relative(policy.config):
             self.action_reference = get_task(self.spec.task).action_reference
             if action_frame.RELATIVE_STATS_KEY not in stats:
-                raise UsageError("this policy predicts relative chunks (action_frame=relative), but its statistics have "
-                                 "none of relative chunks: the checkpoint was not written by vita-bench's trainer")
+                raise UsageError("its policy predicts relative chunks (action_frame=relative), but its statistics have "
+                                 "none of relative chunks (not written by vita-bench's trainer?)")
             action_stats = stats[action_frame.RELATIVE_STATS_KEY]
         self.normalizer = Normalizer(
             {"state": state_stats(stats, self.spec.obs_mode), "action": action_stats},

@@ -149,6 +149,8 @@ class Checkpoint:
         spec = make_policy_spec(self.run.task, self.run.obs_mode, policy_class, config)
         try:
             return PolicyRunner(policy_class(config, spec), self.stats)
+        except UsageError as exc:  # e.g. relative chunks without their statistics
+            raise UsageError(f"{where}: {exc}") from exc
         except (KeyError, TypeError, ValueError) as exc:
             raise UsageError(f"{where} has malformed normalization stats for task {self.run.task!r} "
                              f"({type(exc).__name__}: {exc})") from exc
