@@ -17,6 +17,7 @@ import numpy as np
 
 from vita_bench.datasets.sampler import WindowSampler
 from vita_bench.datasets.store import EpisodeStore
+from vita_bench.envs import TASKS
 from vita_bench.errors import UsageError
 
 RELATIVE_STATS_KEY = "action_relative"
@@ -32,8 +33,6 @@ def is_relative(config: Any) -> bool:
 def check_action_frame(config: Any, task_spec) -> None:
     """Refuse the relative frame, in one line, on a task whose actions are not targets of its proprio."""
     if is_relative(config) and task_spec.action_reference is None:
-        from vita_bench.envs import TASKS
-
         valid = ", ".join(t.name for t in TASKS.values() if t.action_reference is not None)
         raise UsageError(f"action_frame=relative needs actions that are targets of agent_pos; {task_spec.name}'s "
                          f"are not (they are deltas already): use action_frame=absolute, or one of {valid}")
@@ -65,4 +64,3 @@ def relative_action_stats(store: EpisodeStore, obs_mode: str, horizon: int, n_ac
     mean = total / count
     std = np.sqrt(np.maximum(total_sq / count - np.square(mean), 0.0))
     return {"mean": mean.tolist(), "std": std.tolist(), "min": low.tolist(), "max": high.tolist()}
-
