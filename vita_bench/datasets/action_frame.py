@@ -47,16 +47,14 @@ def reference(state, indices: tuple[int, ...]):
 def relative_action_stats(store: EpisodeStore, obs_mode: str, horizon: int, n_action_steps: int,
                           indices: tuple[int, ...]) -> dict[str, list[float]]:
     """Per-dimension mean, std, min and max of the relative chunks of every training window
-    (steps past an episode's end repeat its last action, as the windows do)."""
+    (steps past an episode's end repeat its last action, as the windows do; images are not read)."""
     sampler = WindowSampler(store, obs_mode, horizon, n_action_steps)
     dim = sampler.action.shape[1]
     total, total_sq, count = np.zeros(dim), np.zeros(dim), 0
     low, high = np.full(dim, np.inf), np.full(dim, -np.inf)
     for begin in range(0, len(sampler), _ROWS_PER_PASS):
-        rows = np.arange(begin, min(begin + _ROWS_PER_PASS, len(sampler)))
-        t0 = sampler.starts[rows]
-        steps = np.minimum(t0[:, None] + np.arange(horizon)[None, :], sampler.episode_last[rows][:, None])
-        chunks = (sampler.action[steps] - reference(sampler.state[t0], indices)).astype(np.float64).reshape(-1, dim)
+        t0, action_frames, _ = sampler.frames(np.arange(begin, min(begin + _ROWS_PER_PASS, len(sampler))))
+        chunks = (sampler.action[action_frames] - reference(sampler.state[t0], indices)).astype(np.float64).reshape(-1, dim)
         total += chunks.sum(0)
         total_sq += np.square(chunks).sum(0)
         count += len(chunks)

@@ -51,16 +51,18 @@ class WindowSampler:
     def __len__(self) -> int:
         return len(self.starts)
 
-    def batch(self, positions: np.ndarray) -> dict[str, np.ndarray]:
-        """The windows starting at ``self.starts[positions]``."""
+    def frames(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Of the windows at ``positions``: their start frames, the frames of their actions (past an
+        episode's end, its last frame) and which of those steps are padding."""
         t0 = self.starts[positions]
         steps = t0[:, None] + np.arange(self.horizon)[None, :]
         last = self.episode_last[positions][:, None]
-        out = {
-            "state": self.state[t0],
-            "action": self.action[np.minimum(steps, last)],
-            "action_is_pad": steps > last,
-        }
+        return t0, np.minimum(steps, last), steps > last
+
+    def batch(self, positions: np.ndarray) -> dict[str, np.ndarray]:
+        """The windows starting at ``self.starts[positions]``."""
+        t0, action_frames, pad = self.frames(positions)
+        out = {"state": self.state[t0], "action": self.action[action_frames], "action_is_pad": pad}
         if self.images is not None:
             out["image"] = np.asarray(self.images[t0])
         if self.features is not None:
