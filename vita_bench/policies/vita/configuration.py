@@ -65,7 +65,7 @@ class VITAConfig(PolicyConfig):
 
     variants: ClassVar[tuple[str, ...]] = VARIANTS
     presets: ClassVar[dict[str, dict[str, Any]]] = with_trunk_presets({
-        # The quick main job: 10000 PushT steps of batch 128, 9-12 minutes on a 2-core CPU.
+        # The main job's sizes; its budget (steps, batch, demos) is the task's CPU state recipe.
         "cpu": {
             **CPU_IMAGE_RECIPE,
             "latent_dim": 128,
