@@ -22,8 +22,10 @@ from vita_bench.recipes import identity_stats
 from vita_bench.runspec import DemoSpec
 from vita_bench.training.checkpoint import Checkpoint
 
+TINY_TRUNK = ["--set", "conv_channels=8,8,8", "--set", "trunk_pretrain_steps=2"]
+"""A small conv trunk, and the recipes' privileged pretraining cut to 2 steps."""
 TINY_VITA = ["--set", "latent_dim=32", "--set", "flow_layers=1", "--set", "decoder_blocks=1",
-             "--set", "state_hidden_dim=32", "--set", "conv_channels=8,8,8"]
+             "--set", "state_hidden_dim=32", *TINY_TRUNK]
 ROLLOUT = ["--episodes", "1", "--envs", "1", "--vectorization", "sync", "--quiet"]
 ONE_DEMO_WORKER = ["--demo-workers", "1"]
 """Demos in this process: a worker pool would start processes and finish episodes no one needs (PushT's
@@ -105,8 +107,8 @@ def test_image_size_is_part_of_the_identity_only_when_not_the_tasks():
     cpu = plan_run("ThreadNeedle", "vita", "image", "cpu").spec
     assert native.demos.image_size is None and "image_size" not in native.to_dict()["demos"]
     assert cpu.demos.image_size == (72, 96) and cpu.run_id != native.run_id
-    assert cpu.steps == get_task("ThreadNeedle").cpu_image_steps and cpu.batch_size == 64
-    assert native.steps == get_task("ThreadNeedle").cpu_image_steps  # the recipe's budget: same preset
+    recipe = get_task("ThreadNeedle").image_recipe
+    assert (cpu.steps, cpu.batch_size) == (native.steps, native.batch_size) == (recipe.steps, recipe.batch_size)
     state = plan_run("ThreadNeedle", "vita", "state", "cpu").spec
     assert state.demos.image_size is None and state.batch_size == 128
     assert state.steps == get_task("ThreadNeedle").default_train_steps
@@ -129,8 +131,7 @@ def test_a_store_of_another_size_is_refused(tmp_path):
                                           ("CloseBox", "vita"), ("CloseBox", "dp")])
 def test_cpu_image_preset_trains_and_evaluates_each_family(tmp_path, monkeypatch, capsys, task, policy):
     monkeypatch.chdir(tmp_path)
-    tiny = TINY_VITA if policy == "vita" else ["--set", "down_dims=16,32", "--set", "conv_channels=8,8,8",
-                                             "--set", "num_inference_steps=4"]
+    tiny = TINY_VITA if policy == "vita" else ["--set", "down_dims=16,32", "--set", "num_inference_steps=4", *TINY_TRUNK]
     workers = [] if task == "PushT" else ONE_DEMO_WORKER
     assert main(["eval", "--policy", policy, "--task", task, "--preset", "cpu", "--steps", "2", "--batch-size", "4",
                  "--demo-episodes", "1", *tiny, *workers, *ROLLOUT]) == 0
@@ -162,7 +163,8 @@ def test_eval_without_cuda_picks_the_cpu_image_recipe_and_says_why(tmp_path, mon
     assert main(flags) == 0
     out = capsys.readouterr().out
     assert "no CUDA here: the paper's image recipe (vita on CloseBox, 128x128 images, resnet18, batch 2, 1 steps)" in out
-    assert "Using the CPU image recipe instead (--preset cpu: 64x64 images, conv trunk, batch 2, 1 steps)" in out
+    assert ("Using the CPU image recipe instead (--preset cpu: 64x64 images, conv trunk pretrained to regress "
+            "environment_state (2 steps), frozen, batch 2, 1 steps)") in out
     row = pd.read_csv(tmp_path / "results" / "results.csv").iloc[0]
     assert row.preset == "cpu"
     # `--preset paper` keeps the paper's recipe, and still says what it costs here

@@ -134,6 +134,6 @@ def test_cpu_trunk_presets_take_the_cpu_image_budget():
     cpu = plan_run("CloseBox", "vita", "image", preset="cpu")
     for preset in ("cpu-pretrained", "cpu-privileged"):
         other = plan_run("CloseBox", "vita", "image", preset=preset)
-        assert other.spec.steps == cpu.spec.steps == get_task("CloseBox").cpu_image_steps
+        assert other.spec.steps == cpu.spec.steps == get_task("CloseBox").image_recipe.steps
         assert other.spec.batch_size == cpu.spec.batch_size
         assert other.spec.demos == cpu.spec.demos and other.spec.name != cpu.spec.name

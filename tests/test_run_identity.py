@@ -216,9 +216,25 @@ def test_a_checkpoint_saved_before_a_config_field_existed_still_resumes(workdir,
     earlier = {k: v for k, v in ckpt.config.items() if k not in ("frozen_backbone", "trunk_pretrain_steps")}
     check_resumable(dataclasses.replace(ckpt, config=earlier), ckpt.run, config, ckpt.demo_fingerprint, ckpt.stats,
                     last.parent)  # the fields it lacks are at their defaults now: the same config
-    with pytest.raises(UsageError, match="trained with another policy config"):
+    with pytest.raises(UsageError, match=r"with another policy config \(lr=0.5 there, 0.001 now\)"):
         check_resumable(dataclasses.replace(ckpt, config={**earlier, "lr": 0.5}), ckpt.run, config,
                         ckpt.demo_fingerprint, ckpt.stats, last.parent)
+
+
+def test_a_complete_run_trained_before_its_preset_changed_is_refused_not_reused(workdir, pusht_store_path,
+                                                                               monkeypatch, capsys):
+    """A run's identity names its preset, not what the preset sets: a checkpoint trained before the
+    preset changed has the same name, and is refused in one line instead of evaluated as the new one."""
+    from vita_bench.policies.registry import load_policy_class
+
+    assert main(["eval", *vita_state(pusht_store_path, 2), *QUICK_EVAL]) == 0
+    results = pd.read_csv(workdir / "results" / "results.csv")
+    config_class = load_policy_class("vita").config_class
+    monkeypatch.setitem(config_class.presets, "cpu", {**config_class.presets["cpu"], "lr": 0.5})
+    assert main(["eval", *vita_state(pusht_store_path, 2), *QUICK_EVAL]) == 2
+    line = one_error_line(capsys)
+    assert "was trained under this run's name with another policy config (lr=" in line and "0.5 now" in line
+    pd.testing.assert_frame_equal(pd.read_csv(workdir / "results" / "results.csv"), results)  # nothing lost
 
 
 def test_eval_checkpoint_infers_and_checks_policy_task_and_obs(workdir, pusht_store_path, capsys):

@@ -36,7 +36,7 @@ from vita_bench.errors import UsageError
 from vita_bench.evaluation.evaluate import EvalResult, evaluate_checkpoint
 from vita_bench.evaluation.rollout import run_episodes
 from vita_bench.leaderboard.results import append_result, check_store
-from vita_bench.policies.config import CPU_RECIPE_PRESETS, build_config, canonical_overrides, canonical_preset
+from vita_bench.policies.config import CPU_PRESET, CPU_RECIPE_PRESETS, build_config, canonical_overrides, canonical_preset
 from vita_bench.policies.registry import load_policy_class
 from vita_bench.policies.runner import camera_size
 from vita_bench.runspec import DemoSpec, EvalProtocol, RunSpec
@@ -47,8 +47,6 @@ from vita_bench.training.trainer import PeriodicResult, TrainOptions, TrainResul
 from vita_bench.workspace import Workspace
 
 Say = Callable[[str], None]
-CPU_IMAGE_BATCH_SIZE = 64
-"""Batch of the CPU image recipe (``--preset cpu`` with images) when none is given."""
 
 
 class RunPlan(Protocol):
@@ -106,10 +104,10 @@ def plan_run(
     """Validate every part of a run (task, policy, config values, demo set) and name it.
 
     Without ``steps``, ``batch_size`` and ``demo_episodes``: the task's default budget, batch 128 and
-    the paper's demo count, or under the CPU image recipe (``preset="cpu"`` with images) the family's
-    ``cpu_image_steps`` and batch :data:`CPU_IMAGE_BATCH_SIZE` (``cpu-pretrained`` and ``cpu-privileged`` too), or under the CPU
-    state recipe (``preset="cpu"`` with state) the task's ``cpu_state_recipe`` where it has one, whose
-    config settings then join ``overrides`` (and so the run's identity)."""
+    the paper's demo count, or under a CPU preset (``cpu``, ``cpu-pretrained``, ``cpu-privileged``) the
+    budget of the task's CPU recipe for the observation mode (:meth:`TaskSpec.recipe`). That recipe's
+    config settings join ``overrides`` (and so the run's identity) under ``cpu``; with state
+    observations under the other two as well, whose trunks images alone use."""
     task_spec = get_task(task)
     check_obs_mode(obs_mode)
     policy_class = load_policy_class(policy)
@@ -120,12 +118,10 @@ def plan_run(
     config_class = policy_class.config_class
     preset = canonical_preset(preset)
     images = obs_mode == "image"
-    cpu_recipe = preset in CPU_RECIPE_PRESETS  # cpu-pretrained and cpu-privileged: the cpu recipe, another trunk
-    cpu_images = images and cpu_recipe
-    budget = task_spec.state_recipe if cpu_recipe and not images else None
-    if budget:  # the recipe's settings, as --set would give them (the user's own --set wins)
+    recipe = task_spec.recipe(obs_mode) if preset in CPU_RECIPE_PRESETS else None
+    if recipe and (preset == CPU_PRESET or not images):  # as --set would give them (the user's own --set wins)
         fields = {f.name for f in dataclasses.fields(config_class)}
-        overrides = {**{k: v for k, v in budget.settings if k in fields}, **(overrides or {})}
+        overrides = {**{k: v for k, v in recipe.settings if k in fields}, **(overrides or {})}
     config = build_config(config_class, preset, overrides)
     check_action_frame(config, task_spec)
     size = camera_size(task_spec.name, config) if images else None
@@ -137,14 +133,9 @@ def plan_run(
         demos = DemoSpec(episodes=store.n_episodes, seed=int(store.attrs.get("seed", 0)), images=images,
                          store=store.fingerprint(), image_size=size)
     else:
-        demos = DemoSpec(episodes=demo_episodes or (budget.demos if budget else task_spec.paper_demos),
+        demos = DemoSpec(episodes=demo_episodes or (recipe and recipe.demos) or task_spec.paper_demos,
                          seed=demo_seed, images=images, image_size=size)
-    if budget:
-        default_steps, default_batch = budget.steps, budget.batch_size
-    elif cpu_images:
-        default_steps, default_batch = task_spec.cpu_image_steps or task_spec.default_train_steps, CPU_IMAGE_BATCH_SIZE
-    else:
-        default_steps, default_batch = task_spec.default_train_steps, 128
+    default_steps, default_batch = (recipe.steps, recipe.batch_size) if recipe else (task_spec.default_train_steps, 128)
     spec = RunSpec(
         task=task_spec.name, policy=policy, variant=str(getattr(config, "variant", "default")), obs_mode=obs_mode,
         preset=preset, overrides=canonical_overrides(config_class, preset, config), seed=seed,
@@ -181,7 +172,7 @@ def plan(request: RunRequest, workspace: Workspace, execution: Execution, choose
 
     def trained(run: PlannedRun) -> bool:
         try:
-            return complete_checkpoint(run.spec, workspace.run_directory(run.spec)) is not None
+            return complete_checkpoint(run.spec, workspace.run_directory(run.spec), run.config) is not None
         except UsageError:  # --run-dir holds another run: this one is not trained there
             return False
 
@@ -242,7 +233,7 @@ def train(run: PlannedRun, workspace: Workspace, options: TrainOptions, executio
     directory = workspace.run_directory(run.spec)
     # before the demos: another run's checkpoint or a foreign directory is refused, and a complete
     # run says so (from the trainer) without first announcing training
-    complete = complete_checkpoint(run.spec, directory) is not None
+    complete = complete_checkpoint(run.spec, directory, run.config) is not None
     store = ensure_demos(run, workspace, execution)
     if not complete:
         execution.say(f"training {run.spec.describe()} on {execution.device} -> {directory}")
@@ -268,7 +259,7 @@ def prepare_ranks(run: PlannedRun, nproc: int, workspace: Workspace, execution: 
 
     check_batch_size(run.spec.batch_size, nproc)
     directory = workspace.run_directory(run.spec)
-    complete_checkpoint(run.spec, directory)  # another run's last.pt there is refused
+    complete_checkpoint(run.spec, directory, run.config)  # another run's (or config's) last.pt there is refused
     with locked(check_writable(directory / "last.pt"), blocking=False):  # in use by another process: refused
         pass
     store = ensure_demos(run, workspace, execution)
@@ -282,7 +273,8 @@ def ensure_checkpoint(run: RunPlan, workspace: Workspace, options: TrainOptions,
     budget) when it has none. ``options`` are the imitation trainer's (an RL run's own are its
     hyperparameters)."""
     directory = workspace.run_directory(run.spec)
-    last = complete_checkpoint(run.spec, directory)
+    # an RL run's saved config adds its base's description: its identity names its whole config
+    last = complete_checkpoint(run.spec, directory, run.config if isinstance(run, PlannedRun) else None)
     if last is not None:
         return last
     execution.say(f"run {run.spec.run_id} has no complete checkpoint under {directory}: training it for "

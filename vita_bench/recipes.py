@@ -3,10 +3,11 @@
 Image training at the paper's sizes takes days on a CPU (ResNet-18 on 224x308 crops). When
 ``eval`` or ``train`` is asked for image observations without a preset on a machine without CUDA,
 :func:`plan_for_device` times a few training steps of the paper recipe, says what it would cost
-here, and plans the run under the policy's ``cpu`` preset instead, which with images is the task
-family's CPU image recipe (:data:`vita_bench.policies.config.CPU_IMAGE_RECIPE`, the family's
-``cpu_image_size`` and ``cpu_image_steps``). ``--preset paper`` keeps the paper recipe, with the
-estimate printed first. A run whose checkpoint is already trained is used as it is.
+here, and plans the run under the policy's ``cpu`` preset instead, which with images is the task's
+CPU image recipe (:data:`vita_bench.policies.config.CPU_IMAGE_RECIPE` at the family's
+``cpu_image_size``, with the budget and settings of
+:attr:`vita_bench.envs.spec.TaskSpec.image_recipe`). ``--preset paper`` keeps the paper recipe, with
+the estimate printed first. A run whose checkpoint is already trained is used as it is.
 :func:`vita_bench.pipeline.plan` calls it for ``eval`` and ``train``.
 """
 
@@ -20,7 +21,7 @@ import numpy as np
 import torch
 
 from vita_bench.datasets.action_frame import RELATIVE_STATS_KEY
-from vita_bench.policies.config import PAPER_PRESET
+from vita_bench.policies.config import CPU_PRESET, PAPER_PRESET
 from vita_bench.policies.registry import load_policy_class
 from vita_bench.policies.runner import build_runner, camera_size
 from vita_bench.runspec import RunSpec
@@ -35,7 +36,6 @@ class Planned(Protocol):
     spec: RunSpec
     config: Any
 
-CPU_PRESET = "cpu"
 TIMED_BATCH = 8
 """The larger batch the paper recipe is timed at (with batch 2); see :func:`extrapolate`."""
 
@@ -100,6 +100,17 @@ def duration_text(seconds: float) -> str:
     return f"{minutes} minute{'s' if minutes != 1 else ''}"
 
 
+def trunk_text(config: Any) -> str:
+    """The image trunk a config trains, in words: its backbone, how it is pretrained, whether frozen."""
+    backbone = getattr(config, "vision_backbone", "image")
+    pretrain = getattr(config, "trunk_pretrain_steps", 0)
+    weights = getattr(config, "backbone_weights", None)
+    if not pretrain and weights is None:
+        return f"{backbone} trunk"
+    how = f"pretrained to regress environment_state ({pretrain} steps)" if pretrain else f"{weights} weights"
+    return f"{backbone} trunk {how}, {'frozen' if getattr(config, 'frozen_backbone', False) else 'fine-tuned'}"
+
+
 def _paper_cost(run: Planned, device: torch.device) -> str:
     seconds = step_seconds(run, device)
     h, w = camera_size(run.spec.task, run.config)
@@ -129,6 +140,6 @@ def plan_for_device(plan: Callable[[str | None], Planned], preset: str | None, o
     cpu = plan(CPU_PRESET)
     h, w = camera_size(cpu.spec.task, cpu.config)
     say(f"no CUDA here: {cost}. Using the CPU image recipe instead (--preset {CPU_PRESET}: {h}x{w} images, "
-        f"{cpu.config.vision_backbone} trunk, batch {cpu.spec.batch_size}, {cpu.spec.steps} steps); "
+        f"{trunk_text(cpu.config)}, batch {cpu.spec.batch_size}, {cpu.spec.steps} steps); "
         f"pass --preset {PAPER_PRESET} for the paper's")
     return cpu

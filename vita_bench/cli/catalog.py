@@ -13,13 +13,11 @@ def task_table() -> list[str]:
     lines = ["| " + " | ".join(TASK_COLUMNS) + " |", "|" + "---|" * len(TASK_COLUMNS)]
     for spec in TASKS.values():
         h, w = spec.image_size
-        budget = spec.state_recipe
         cells = [spec.name, spec.family, f"`{spec.gym_id}`", spec.action_dim, spec.state_dim, spec.env_state_dim,
                  f"{round(spec.fps, 2):g}", spec.max_episode_steps, spec.camera, f"{h}x{w}", spec.paper_demos,
-                 spec.default_train_steps, "{}x{}, {} steps".format(*spec.camera_size("cpu"),
-                                                                    spec.cpu_image_steps or spec.default_train_steps),
-                 f"{budget.steps} x {budget.batch_size}, {budget.demos} demos"
-                 + (f", {budget.settings_text()}" if budget.settings else "")]
+                 spec.default_train_steps,
+                 "{}x{}, ".format(*spec.camera_size("cpu")) + spec.image_recipe.describe(spec.paper_demos),
+                 spec.state_recipe.describe(spec.paper_demos)]
         lines.append("| " + " | ".join(map(str, cells)) + " |")
     return lines
 

@@ -7,19 +7,34 @@ from typing import Any
 
 
 @dataclass(frozen=True)
-class StateRecipe:
-    """A task's CPU state recipe, chosen from a measured search: what ``--preset cpu`` with state
-    observations trains when no ``--steps``, ``--batch-size`` or ``--demo-episodes`` is given, and the
-    policy config fields it sets (a ``--set`` of the same field wins)."""
+class CpuRecipe:
+    """A task's CPU recipe for one observation mode, chosen from measured runs: what ``--preset cpu``
+    trains when no ``--steps``, ``--batch-size`` or ``--demo-episodes`` is given, and the policy config
+    fields it sets (a ``--set`` of the same field wins). The settings join the run's overrides, so a
+    run under them is named by them: a recipe that changes makes new run ids, never a stale match."""
 
     steps: int
     batch_size: int
-    demos: int
+    demos: int | None = None
+    """Scripted demos to train on; ``None``: the paper's count for the task."""
     settings: tuple[tuple[str, str], ...] = ()
     """``(field, value)`` pairs set as ``--set field=value`` would, on policies whose config has the field."""
 
     def settings_text(self) -> str:
         return " ".join(f"{k}={v}" for k, v in self.settings)
+
+    def describe(self, paper_demos: int) -> str:
+        text = f"{self.steps} x {self.batch_size}, {self.demos or paper_demos} demos"
+        return text + (f", {self.settings_text()}" if self.settings else "")
+
+
+CPU_IMAGE_BATCH_SIZE = 64
+"""The CPU image recipe's batch where a task's ``cpu_image_recipe`` names none."""
+
+PRIVILEGED_TRUNK = (("trunk_pretrain_steps", "1000"), ("frozen_backbone", "true"))
+"""The image trunk every measured CPU image recipe took (issue #25: it beat the conv trunk trained with
+the policy on PushT, ThreadNeedle and CloseBox): pretrained on the demo frames to regress
+``environment_state``, then frozen, so that its maps of the demo frames are cached."""
 
 
 @dataclass(frozen=True)
@@ -56,9 +71,11 @@ class TaskSpec:
     """Random-crop size for image policies; default 87.5% of each side (PushT: 96 -> 84)."""
     cpu_image_size: tuple[int, int] | None = None
     """Camera size of the family's CPU image recipe (``--preset cpu``); ``None``: ``image_size``."""
-    cpu_image_steps: int | None = None
-    """Training budget of the CPU image recipe when none is given; ``None``: ``default_train_steps``."""
-    cpu_state_recipe: StateRecipe | None = None
+    cpu_image_recipe: CpuRecipe | None = None
+    """The CPU image recipe (``--preset cpu`` with images; its budget also under ``cpu-pretrained`` and
+    ``cpu-privileged``); ``None``: ``default_train_steps`` at batch :data:`CPU_IMAGE_BATCH_SIZE` on the
+    paper's demos, with :data:`PRIVILEGED_TRUNK`."""
+    cpu_state_recipe: CpuRecipe | None = None
     """The CPU state recipe; ``None``: ``default_train_steps``, batch 128, ``paper_demos``, no settings."""
     action_reference: tuple[int, ...] | None = None
     """For each action dimension, the index of ``agent_pos`` it commands (an absolute joint or position
@@ -80,10 +97,20 @@ class TaskSpec:
                              f"per action dimension ({self.action_dim}), got {ref}")
 
     @property
-    def state_recipe(self) -> StateRecipe:
+    def state_recipe(self) -> CpuRecipe:
         """What ``--preset cpu`` with state observations trains: ``cpu_state_recipe``, else the
         default budget at batch 128 on the paper's demos."""
-        return self.cpu_state_recipe or StateRecipe(self.default_train_steps, 128, self.paper_demos)
+        return self.cpu_state_recipe or CpuRecipe(self.default_train_steps, 128)
+
+    @property
+    def image_recipe(self) -> CpuRecipe:
+        """What ``--preset cpu`` with images trains: ``cpu_image_recipe``, else the default budget at
+        batch :data:`CPU_IMAGE_BATCH_SIZE` on the paper's demos with the privileged trunk."""
+        return self.cpu_image_recipe or CpuRecipe(self.default_train_steps, CPU_IMAGE_BATCH_SIZE,
+                                                  settings=PRIVILEGED_TRUNK)
+
+    def recipe(self, obs_mode: str) -> CpuRecipe:
+        return self.image_recipe if obs_mode == "image" else self.state_recipe
 
     @property
     def cameras(self) -> tuple[str, ...]:

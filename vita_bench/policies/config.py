@@ -139,6 +139,8 @@ CPU_IMAGE_RECIPE: dict[str, Any] = {
 """The image half of every built-in ``cpu`` preset (inert with state observations): the family's
 CPU camera size, a compact conv trunk with spatial-softmax keypoints and per-sample random shifts.
 A plugin's own ``cpu`` preset can include it the same way (``{**CPU_IMAGE_RECIPE, ...}``)."""
+CPU_PRESET = "cpu"
+"""The preset of the tasks' CPU recipes (:meth:`vita_bench.envs.spec.TaskSpec.recipe`)."""
 PRETRAINED_PRESET = "cpu-pretrained"
 PRETRAINED_IMAGE_RECIPE: dict[str, Any] = {
     "vision_backbone": "efficientnet_lite0",
@@ -152,8 +154,9 @@ trunk (offline weights, ``vita-bench[pretrained]``) whose maps of the demo frame
 PRIVILEGED_PRESET = "cpu-privileged"
 PRIVILEGED_IMAGE_RECIPE: dict[str, Any] = {"trunk_pretrain_steps": 1000, "frozen_backbone": True}
 """What the ``cpu-privileged`` preset changes in the ``cpu`` one: the conv trunk first learns to regress
-``environment_state`` from the demo frames (1000 steps), then is frozen and its maps cached."""
-CPU_RECIPE_PRESETS = ("cpu", PRETRAINED_PRESET, PRIVILEGED_PRESET)
+``environment_state`` from the demo frames (1000 steps), then is frozen and its maps cached (the
+settings :data:`vita_bench.envs.spec.PRIVILEGED_TRUNK` gives the tasks' CPU image recipes)."""
+CPU_RECIPE_PRESETS = (CPU_PRESET, PRETRAINED_PRESET, PRIVILEGED_PRESET)
 """The presets that take the CPU image (and state) recipe's budget: ``cpu`` and its two trunk variants."""
 
 

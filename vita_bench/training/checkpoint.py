@@ -167,18 +167,36 @@ class Checkpoint:
         return runner.eval()
 
 
-def complete_checkpoint(spec: RunSpec, directory: str | Path) -> Path | None:
+def complete_checkpoint(spec: RunSpec, directory: str | Path, config: Any = None) -> Path | None:
     """``directory/last.pt`` if it holds the run ``spec`` trained to its budget (``spec.steps``), for
     imitation and RL runs alike; ``None`` when there is none yet or it stopped short (it is resumed);
     a checkpoint of another run there, or a directory holding foreign files
-    (:func:`~vita_bench.training.rundir.check_run_directory`), is refused in one line."""
+    (:func:`~vita_bench.training.rundir.check_run_directory`), is refused in one line. With ``config``
+    (an imitation run's resolved policy config), so is a checkpoint trained under another config."""
     last = check_run_directory(directory) / "last.pt"
     if not last.exists():
         return None
     held = Checkpoint.load(last)
     if held.run != spec:
         raise UsageError(spec.mismatch(held.run, str(last)))
+    if config is not None:
+        check_same_config(held, config, str(last))
     return last if held.step >= spec.steps else None
+
+
+def check_same_config(ckpt: Checkpoint, config: Any, where: str) -> None:
+    """Refuse, with one line naming the fields, a checkpoint of this run trained under another policy
+    config. A run's identity names its preset and its overrides, not what the preset sets; this is
+    what catches a preset (or a default) changed since the run was trained. The saved config is read
+    as evaluation reads it: fields added since take their defaults."""
+    then = dataclasses.asdict(config_from_dict(type(config), ckpt.config, where))
+    now = dataclasses.asdict(config)
+    changed = [f"{k}={then[k]!r} there, {now[k]!r} now" for k in now if then[k] != now[k]]
+    if changed:
+        more = f" and {len(changed) - 3} more" if len(changed) > 3 else ""
+        raise UsageError(f"{where} was trained under this run's name with another policy config "
+                         f"({'; '.join(changed[:3])}{more}): a preset or a default changed since; "
+                         "train the run afresh in another --run-dir or remove that directory")
 
 
 def config_from_dict(config_class: type, values: dict, where: str = "checkpoint"):

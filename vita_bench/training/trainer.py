@@ -34,7 +34,7 @@ from vita_bench.policies.runner import PolicyRunner, build_runner
 from vita_bench.progress import progress_bar
 from vita_bench.runspec import RunSpec
 from vita_bench.threads import compute_threads
-from vita_bench.training.checkpoint import Checkpoint, config_from_dict
+from vita_bench.training.checkpoint import Checkpoint, check_same_config
 from vita_bench.training.distributed import World, check_batch_size, check_full_batches, data_parallel, join, seed_rank
 from vita_bench.training.ema import EMA
 from vita_bench.training.feature_cache import training_features
@@ -137,11 +137,7 @@ def check_resumable(ckpt: Checkpoint, spec: RunSpec, config, store_fingerprint: 
     """Refuse, with one line, to continue a checkpoint under another run, config or demo set."""
     if ckpt.run != spec:
         raise UsageError(spec.mismatch(ckpt.run, f"{run_dir}/last.pt"))
-    # the saved config read as a checkpoint is read for evaluation: fields added since take their
-    # defaults (what the earlier version did), so a run saved before them resumes
-    if dataclasses.asdict(config_from_dict(type(config), ckpt.config, f"{run_dir}/last.pt")) != dataclasses.asdict(config):
-        raise UsageError(f"{run_dir}/last.pt was trained with another policy config (the defaults changed?); "
-                         "pick another --run-dir")
+    check_same_config(ckpt, config, f"{run_dir}/last.pt")
     if ckpt.demo_fingerprint != store_fingerprint or ckpt.stats != stats:
         raise UsageError(f"{run_dir}/last.pt was trained on another demo set (fingerprint {ckpt.demo_fingerprint}, "
                          f"this store {store_fingerprint}); resuming would mix data and normalization")

@@ -31,7 +31,7 @@ import os
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering unless the user chose otherwise
 
-from vita_bench.envs.spec import TaskSpec  # noqa: E402
+from vita_bench.envs.spec import CpuRecipe, TaskSpec  # noqa: E402
 
 _COMMON = dict(
     family="av_aloha",
@@ -47,7 +47,10 @@ _COMMON = dict(
     crop_shape=(224, 308),  # the VITA configs: resize to 240x320, random-crop 224x308
     default_train_steps=2000,
     cpu_image_size=(72, 96),
-    cpu_image_steps=6000,
+    # measured on ThreadNeedle (docs/results/2026-12-17-image-pretrained.md): the privileged trunk with
+    # 3000 pretraining steps and relative chunks, 57% in 44 minutes end to end on a 2-core EPYC
+    cpu_image_recipe=CpuRecipe(steps=16000, batch_size=128, settings=(
+        ("trunk_pretrain_steps", "3000"), ("frozen_backbone", "true"), ("action_frame", "relative"))),
     extra_metrics=("stage",),
 )
 

@@ -3,7 +3,7 @@
 Registered by :mod:`vita_bench.envs.registry`; MuJoCo and the scene are built only when the environment is made.
 """
 
-from vita_bench.envs.spec import TaskSpec
+from vita_bench.envs.spec import CPU_IMAGE_BATCH_SIZE, PRIVILEGED_TRUNK, CpuRecipe, TaskSpec
 
 CLOSEBOX = TaskSpec(
     name="CloseBox",
@@ -22,5 +22,7 @@ CLOSEBOX = TaskSpec(
     paper_demos=200,
     default_train_steps=2000,
     cpu_image_size=(64, 64),
-    cpu_image_steps=4000,
+    # the privileged trunk: 100% on 200 episodes in 13.5 minutes end to end on a 2-core EPYC
+    # (docs/results/2026-12-17-image-pretrained.md)
+    cpu_image_recipe=CpuRecipe(steps=4000, batch_size=CPU_IMAGE_BATCH_SIZE, settings=PRIVILEGED_TRUNK),
 )

@@ -4,7 +4,7 @@ The tasks are registered by :mod:`vita_bench.envs.registry`; robosuite itself is
 environments is built (see :mod:`vita_bench.envs.robomimic._robosuite`).
 """
 
-from vita_bench.envs.spec import TaskSpec
+from vita_bench.envs.spec import PRIVILEGED_TRUNK, CpuRecipe, TaskSpec
 
 _COMMON = dict(
     family="robomimic",
@@ -15,7 +15,9 @@ _COMMON = dict(
     camera="agentview",
     image_size=(84, 84),
     default_train_steps=2000,
-    cpu_image_steps=4000,
+    # measured on Square (docs/results/2026-12-17-image-pretrained.md): the privileged trunk, 46.5% in
+    # 72 minutes end to end on a 2-core EPYC; OSC deltas are not proprio targets, so chunks stay absolute
+    cpu_image_recipe=CpuRecipe(steps=12000, batch_size=128, settings=PRIVILEGED_TRUNK),
 )
 
 CAN = TaskSpec(
