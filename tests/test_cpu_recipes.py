@@ -108,3 +108,28 @@ def test_every_registered_recipe_plans_for_every_policy(task):
             run = plan_run(task, policy, obs, "cpu")
             assert (run.spec.steps, run.spec.batch_size) == (recipe.steps, recipe.batch_size)
             assert run.spec.demos.episodes == (recipe.demos or spec.paper_demos)
+
+
+# The commands of the runs each family's image recipe was chosen from (docs/results/2026-12-17-image-pretrained.md
+# and 2026-12-17-relative-chunks.md): preset, --set, --steps, --batch-size, --demo-episodes.
+MEASURED_IMAGE_RUNS = {
+    "PushT": ("cpu-privileged", {"action_frame": "relative"}, 24000, 128, 1000),  # 42% (84/200)
+    "ThreadNeedle": ("cpu-privileged", {"action_frame": "relative", "trunk_pretrain_steps": "3000"}, 16000, 128, None),
+    "Square": ("cpu-privileged", {}, 12000, 128, None),  # 46.5% (93/200)
+    "CloseBox": ("cpu", {"trunk_pretrain_steps": "1000", "frozen_backbone": "true"}, 4000, 64, None),  # 100%
+}
+
+
+@pytest.mark.parametrize("task", sorted(MEASURED_IMAGE_RUNS))
+def test_each_image_recipe_trains_the_configuration_it_was_measured_with(task):
+    preset, sets, steps, batch, demos = MEASURED_IMAGE_RUNS[task]
+    measured = plan_run(task, "vita", "image", preset, sets, steps=steps, batch_size=batch, demo_episodes=demos)
+    recipe = plan_run(task, "vita", "image", "cpu")
+    assert recipe.config == measured.config
+    assert (recipe.spec.steps, recipe.spec.batch_size, recipe.spec.demos) == (
+        measured.spec.steps, measured.spec.batch_size, measured.spec.demos)
+
+
+def test_the_closebox_recipe_is_the_measured_run_itself():
+    """Its settings are the --set of the measured command, so the recipe names the same run."""
+    assert plan_run("CloseBox", "vita", "image", "cpu").spec.run_id == "b04470b31d"

@@ -29,9 +29,9 @@ RECIPE = ["--set", "residual_scale=0.05", "--set", "exploration_ramp=48", "--set
           "--set", "critic_warmup=20", "--set", "residual_init=zero"]
 
 
-def residual_env(vita_checkpoint, scale: float, reward: str = "sparse") -> ResidualEnv:
+def residual_env(vita_checkpoint, scale: float, reward: str = "sparse", penalty: float = 0.0) -> ResidualEnv:
     raw = shape_reward(make_env("PushT", render_pixels=False), "PushT", reward)
-    return ResidualEnv(raw, load_base(vita_checkpoint, "PushT", "state").residual_base(), scale)
+    return ResidualEnv(raw, load_base(vita_checkpoint, "PushT", "state").residual_base(), scale, penalty)
 
 
 class ExecutedActions:
@@ -179,6 +179,26 @@ def test_the_demo_seeded_buffer_holds_the_demos_and_samples_them_half_the_time(v
         residual_transitions(episodes, base, scale, "env")
 
 
+def test_the_residual_penalty_charges_the_mean_square_online_and_in_the_demos(vita_checkpoint, pusht_store_path):
+    plain, charged = (residual_env(vita_checkpoint, 0.05, "env", penalty) for penalty in (0.0, 0.5))
+    residuals = np.random.default_rng(0).uniform(-3, 3, (12, 2)).astype(np.float32)  # beyond [-1, 1] too
+    for env in (plain, charged):
+        env.reset(seed=5)
+    for r in residuals:
+        (_, free, *_), (_, paid, *_) = plain.step(r), charged.step(r)
+        assert paid == pytest.approx(free - 0.5 * np.mean(np.clip(r, -1, 1) ** 2), abs=1e-6)
+
+    store = EpisodeStore.load(pusht_store_path)
+    episodes = [store.episode(i) for i in range(2)]
+    base = load_base(vita_checkpoint, "PushT", "state").residual_base()
+    free = residual_transitions(episodes, base, 0.05, "sparse", success_scale=10.0)
+    paid = residual_transitions(episodes, base, 0.05, "sparse", success_scale=10.0, penalty=0.5)
+    cost = 0.5 * np.mean(free.actions ** 2, axis=1)  # the stored actions are the clipped residuals
+    ends = free.dones == 1.0
+    np.testing.assert_allclose(paid.rewards[~ends], free.rewards[~ends] - cost[~ends], atol=1e-6)
+    np.testing.assert_allclose(paid.rewards[ends], 10.0 * (1.0 - cost[ends]), atol=1e-5)  # as SuccessHold scales it
+
+
 def test_the_sparse_reward_pays_one_at_success():
     env = SparseSuccess(SucceedsAtStep3())
     env.reset()
@@ -199,11 +219,12 @@ def test_each_part_is_part_of_the_run_identity(vita_checkpoint, pusht_store_path
     ids.add(plan(vita_checkpoint, pusht_store_path, demo_episodes=2, demo_ratio=0.25).spec.run_id)
     ids.add(plan(vita_checkpoint, pusht_store_path, demo_episodes=1).spec.run_id)
     ids.add(plan(vita_checkpoint, pusht_store_path, residual_init="zero").spec.run_id)
+    ids.add(plan(vita_checkpoint, pusht_store_path, residual_penalty=0.1).spec.run_id)
     ids.add(plan_rl("PushT", "sac", "state", 1, {}, vita_checkpoint).spec.run_id)  # dense env reward, held
-    assert len(ids | {plain}) == 10
+    assert len(ids | {plain}) == 11
     # at their defaults the new keys name no other run (runs named before them keep their ids)
     assert plan(vita_checkpoint, pusht_store_path, exploration_ramp=0, critic_warmup=0, demo_episodes=0,
-                demo_ratio=0.5, residual_init="sb3").spec.run_id == plain
+                demo_ratio=0.5, residual_init="sb3", residual_penalty=0.0).spec.run_id == plain
 
 
 def test_a_repeated_or_resumed_run_with_the_same_seed_is_the_same_run(workdir, vita_checkpoint, pusht_store_path,
@@ -228,6 +249,7 @@ def test_a_repeated_or_resumed_run_with_the_same_seed_is_the_same_run(workdir, v
     (["--set", "demo_ratio=1.5", "--set", "demo_episodes=1"], "demo_ratio: expected a number in (0, 1)"),
     (["--set", "critic_warmup=0.5"], "critic_warmup: expected a whole number >= 0"),
     (["--set", "residual_init=small"], "valid values: sb3, zero"),
+    (["--set", "residual_penalty=-1"], "residual_penalty: expected a number >= 0"),
     (["--set", "reward=sparse"], "needs hold_success false"),
     (["--set", "demo_episodes=99", "--set", "reward=sparse", "--set", "hold_success=false"], "holds only 3"),
     (["--set", "demo_episodes=1"], "records no rewards"),

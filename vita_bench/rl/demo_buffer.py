@@ -25,6 +25,7 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from vita_bench.datasets.observation import state_keys
 from vita_bench.errors import UsageError
 from vita_bench.policies.noise import episode_generator
+from vita_bench.rl.residual import residual_cost
 
 DEMO_REWARDS = ("env", "sparse")
 """The rewards a demo transition can pay: the store records the task's own reward (``env``), and
@@ -61,22 +62,26 @@ def check_demo_seeding(scale: float, reward: str, records_rewards: bool, store: 
                          "(--set reward=sparse --set hold_success=false), or remake the store with `vita-bench demos`")
 
 
-def demo_rewards(episode: dict[str, np.ndarray], reward: str, success_scale: float) -> np.ndarray:
-    """A successful demo's rewards under ``reward`` (checked by :func:`check_demo_seeding`); the last
-    (success) step's is multiplied by ``success_scale`` (``1 / (1 - gamma)`` under ``hold_success``, else 1)."""
+def demo_rewards(episode: dict[str, np.ndarray], reward: str, success_scale: float,
+                 cost: np.ndarray | float = 0.0) -> np.ndarray:
+    """A successful demo's rewards under ``reward`` (checked by :func:`check_demo_seeding`), less each
+    step's ``cost``; the last (success) step's is multiplied by ``success_scale`` (``1 / (1 - gamma)``
+    under ``hold_success``, else 1)."""
     if reward == "sparse":
         rewards = np.zeros(len(episode["action"]), np.float32)
         rewards[-1] = 1.0
     else:
         rewards = np.asarray(episode["reward"], np.float32).copy()
+    rewards = (rewards - cost).astype(np.float32)
     rewards[-1] *= success_scale
     return rewards
 
 
 def residual_transitions(episodes: list[dict[str, np.ndarray]], base, scale: float, reward: str,
-                         success_scale: float = 1.0) -> DemoTransitions:
+                         success_scale: float = 1.0, penalty: float = 0.0) -> DemoTransitions:
     """The demo ``episodes`` (store episodes) as transitions of a residual with ``scale`` over ``base``
-    (:class:`~vita_bench.rl.sb3.residual.ResidualBase`)."""
+    (:class:`~vita_bench.rl.sb3.residual.ResidualBase`), their rewards less the residual's cost as
+    :class:`~vita_bench.rl.residual.ResidualEnv` charges it online (before the success step's scale)."""
     check_demo_seeding(scale, reward, all("reward" in episode for episode in episodes))
     _, half = base._half_range()
     parts: dict[str, list[np.ndarray]] = {k: [] for k in ("obs", "act", "next", "rew", "done")}
@@ -94,7 +99,7 @@ def residual_transitions(episodes: list[dict[str, np.ndarray]], base, scale: flo
         parts["obs"].append(obs)
         parts["act"].append(np.clip(raw, -1.0, 1.0))
         parts["next"].append(np.concatenate([obs[1:], obs[-1:]]))  # the last is terminal: its next is unused
-        parts["rew"].append(demo_rewards(episode, reward, success_scale))
+        parts["rew"].append(demo_rewards(episode, reward, success_scale, residual_cost(raw, penalty)))
         done = np.zeros(len(obs), np.float32)
         done[-1] = 1.0
         parts["done"].append(done)

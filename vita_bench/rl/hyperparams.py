@@ -11,9 +11,10 @@ an argument of the SB3 algorithm.
 Residual runs of an off-policy algorithm (SAC, TD3, DDPG) also take :data:`RESIDUAL_DEFAULTS`:
 ``exploration_ramp`` / ``exploration_unit`` (:mod:`vita_bench.rl.exploration`), ``demo_episodes`` /
 ``demo_seed`` / ``demo_ratio`` (:mod:`vita_bench.rl.demo_buffer`), ``critic_warmup`` and
-``residual_init`` (:mod:`vita_bench.rl.agent`; ``residual_init`` also for PPO and A2C). At their
-defaults they are no part of the run's identity, so runs
-named before they existed keep their ids.
+``residual_init`` (:mod:`vita_bench.rl.agent`; ``residual_init`` also for PPO and A2C), and every
+residual run ``residual_penalty`` (each step's reward less that times the mean square of the residual
+in [-1, 1], online and in the demos alike: a correction has to pay for itself). At their defaults
+they are no part of the run's identity, so runs named before they existed keep their ids.
 ``--set KEY=VALUE`` overrides a key (the value is read as YAML: ``--set gamma=0.98``,
 ``--set "policy_kwargs={net_arch: [64, 64]}"``).
 """
@@ -36,7 +37,7 @@ from vita_bench.rl.sb3.modeling import ACTIVATION_MODULES, algorithm_class
 from vita_bench.runspec import short_hash
 
 RESIDUAL_DEFAULTS = {"exploration_ramp": 0, "exploration_unit": "episode", "demo_episodes": 0, "demo_seed": 0,
-                     "demo_ratio": 0.5, "critic_warmup": 0, "residual_init": "sb3"}
+                     "demo_ratio": 0.5, "critic_warmup": 0, "residual_init": "sb3", "residual_penalty": 0.0}
 """The residual-only keys beside ``residual_scale``, with their defaults (all off)."""
 RESIDUAL_KEYS = ("residual_scale", *RESIDUAL_DEFAULTS)
 META_KEYS = ("n_envs", "n_timesteps", "policy_kwargs", "normalize", "reward", "hold_success", "residual_scale",
@@ -101,6 +102,10 @@ class Hyperparameters:
     @property
     def residual_init(self) -> str:
         return str(self._residual("residual_init"))
+
+    @property
+    def residual_penalty(self) -> float:
+        return float(self._residual("residual_penalty"))
 
     def _residual(self, key: str):
         return self.values.get(key, RESIDUAL_DEFAULTS[key])
@@ -216,6 +221,10 @@ def check_residual(values: dict[str, Any]) -> None:
     _whole(values, "critic_warmup", "gradient steps that train the critic only; 0: none")
     if values.get("residual_init", "sb3") not in INITS:
         raise UsageError(f"bad value {values['residual_init']!r} for residual_init; valid values: {', '.join(INITS)}")
+    penalty = values.get("residual_penalty", 0.0)
+    if isinstance(penalty, bool) or not isinstance(penalty, (int, float)) or not 0 <= penalty < float("inf"):
+        raise UsageError(f"bad value {penalty!r} for residual_penalty: expected a number >= 0 (the reward a step "
+                         "loses per unit of the residual's mean square; 0: off)")
     ratio = values.get("demo_ratio", RESIDUAL_DEFAULTS["demo_ratio"])
     if isinstance(ratio, bool) or not isinstance(ratio, (int, float)) or not 0 < ratio < 1:
         raise UsageError(f"bad value {ratio!r} for demo_ratio: expected a number in (0, 1), the demos' share of "

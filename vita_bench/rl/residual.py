@@ -69,12 +69,18 @@ def load_base(path: str | Path, task: str, obs_mode: str) -> BaseCheckpoint:
     return BaseCheckpoint(path, ckpt, file_sha256(path), low, high)
 
 
-class ResidualEnv(gym.Wrapper):
-    """A raw task environment (dict observations, the task's action units) seen by a residual policy."""
+def residual_cost(residual: np.ndarray, penalty: float) -> np.ndarray:
+    """What a step's reward loses for its residual (rows in [-1, 1]^D): ``penalty`` times the mean square."""
+    return penalty * np.mean(np.square(np.clip(residual, -1.0, 1.0)), axis=-1)
 
-    def __init__(self, env: gym.Env, base: ResidualBase, scale: float):
+
+class ResidualEnv(gym.Wrapper):
+    """A raw task environment (dict observations, the task's action units) seen by a residual policy;
+    each step's reward is the task's less :func:`residual_cost` of the residual."""
+
+    def __init__(self, env: gym.Env, base: ResidualBase, scale: float, penalty: float = 0.0):
         super().__init__(env)
-        self.base, self.scale = base, float(scale)
+        self.base, self.scale, self.penalty = base, float(scale), float(penalty)
         size = base.runner.spec.state_dim + base.action_dim
         self.observation_space = spaces.Box(-np.inf, np.inf, (size,), np.float32)
         self.action_space = spaces.Box(-1.0, 1.0, (base.action_dim,), np.float32)
@@ -98,4 +104,6 @@ class ResidualEnv(gym.Wrapper):
         residual = torch.as_tensor(np.asarray(action, np.float32)[None])
         applied = self.base.apply(self._base_action, residual, self.scale)[0].numpy()
         obs, reward, terminated, truncated, info = self.env.step(applied)
+        if self.penalty:
+            reward = float(reward) - float(residual_cost(residual[0].numpy(), self.penalty))
         return self._observe(obs), reward, terminated, truncated, info

@@ -187,7 +187,7 @@ def make_training_env(run: RLRun):
             env = make_sb3_env(spec.task, spec.obs_mode, reward=hp.reward)
         else:
             raw = shape_reward(make_env(spec.task, render_pixels=False), spec.task, hp.reward)
-            env = ResidualEnv(raw, run.base.residual_base(), run.config.residual_scale)
+            env = ResidualEnv(raw, run.base.residual_base(), run.config.residual_scale, hp.residual_penalty)
         return SuccessHold(env, gamma) if hp.hold_success else env
 
     venv = make_vec_env(make, n_envs=hp.n_envs, seed=spec.seed, monitor_kwargs={"info_keywords": ("is_success",)})
@@ -246,7 +246,7 @@ def seed_replay_buffer(run: RLRun, model, say: Say = print) -> None:
     hp = run.hyperparameters
     gamma = hp.values.get("gamma", _default(run.spec.rl.algo, "gamma"))
     demos = residual_transitions(list(run.demos), run.base.residual_base(), run.config.residual_scale, hp.reward,
-                                 1.0 / (1.0 - gamma) if hp.hold_success else 1.0)
+                                 1.0 / (1.0 - gamma) if hp.hold_success else 1.0, hp.residual_penalty)
     say(f"replay buffer seeded with {len(demos)} transitions of {len(run.demos)} demos "
         f"({demos.within_bound:.0%} of their corrections within the residual's bound), {hp.demo_ratio:.0%} of "
         "each batch")
