@@ -20,12 +20,10 @@ class CpuRecipe:
     settings: tuple[tuple[str, str], ...] = ()
     """``(field, value)`` pairs set as ``--set field=value`` would, on policies whose config has the field."""
 
-    def settings_text(self) -> str:
-        return " ".join(f"{k}={v}" for k, v in self.settings)
-
     def describe(self, paper_demos: int) -> str:
+        """``steps x batch, N demos[, field=value ...]``, as ``vita-bench tasks`` prints it."""
         text = f"{self.steps} x {self.batch_size}, {self.demos or paper_demos} demos"
-        return text + (f", {self.settings_text()}" if self.settings else "")
+        return text + (", " + " ".join(f"{k}={v}" for k, v in self.settings) if self.settings else "")
 
 
 CPU_IMAGE_BATCH_SIZE = 64
