@@ -129,3 +129,15 @@ def test_devices_auto_and_unavailable():
             resolve_device("mps")
     with pytest.raises(UsageError, match="valid devices: auto, cpu, cuda, mps"):
         resolve_device("tpu")
+
+
+def test_a_reader_that_leaves_early_ends_the_command_quietly():
+    """`vita-bench tasks | head -1`: once the reader has closed the pipe, no error line, the SIGPIPE status."""
+    import subprocess
+    import sys
+
+    command = subprocess.Popen([sys.executable, "-m", "vita_bench", "tasks"], stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE)
+    command.stdout.close()  # the reader leaves before the first line is written
+    _, err = command.communicate(timeout=120)
+    assert command.returncode == 141 and b"error" not in err, err

@@ -65,6 +65,9 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as exc:
         print(f"{who}: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader of stdout left (`vita-bench tasks | head`): nothing to report
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit's flush
+        return 128 + 13  # a shell's status for SIGPIPE
     except OSError as exc:  # a disk that filled up or a path that vanished mid-run: still one line
         where = f" ({exc.filename})" if getattr(exc, "filename", None) else ""
         print(f"{who}: error: {exc.strerror or exc}{where}", file=sys.stderr)
