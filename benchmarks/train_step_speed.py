@@ -13,6 +13,8 @@ at batch 2 and ``--paper-batch`` and extrapolated to its batch; those rows say s
     python benchmarks/train_step_speed.py --families pusht --recipes cpu --threads 1,2
     python benchmarks/train_step_speed.py --obs state --families pusht --recipes cpu \
         --policies vita,fm,dp,act --threads 1,2 --precisions fp32 --compile off,on   # state rows
+    python benchmarks/train_step_speed.py --obs state --families pusht --recipes cpu --threads 1 \
+        --precisions fp32 --settings ",euler_steps=3,ot_pairing=false"             # config variants
 
 With ``--obs state`` the store holds no frames and the policy trains on state observations.
 ``--compile on`` wraps the policy's ``compute_loss`` in ``torch.compile`` (the first steps compile
@@ -60,10 +62,12 @@ def random_store(task: str, image_size: tuple[int, int] | None) -> EpisodeStore:
 
 
 def time_steps(task: str, policy: str, recipe: str, threads: int, precision: str, steps: int,
-               batch: int | None, obs: str = "image", compiled: bool = False) -> dict:
+               batch: int | None, obs: str = "image", compiled: bool = False, settings: str = "") -> dict:
     """One row: ``steps`` timed optimizer steps at the run's batch, or (``batch`` given) at batch 2
-    and ``batch``, extrapolated to the run's batch (:func:`vita_bench.recipes.extrapolate`)."""
-    run = plan_run(task, policy, obs, None if recipe == "paper" else recipe)
+    and ``batch``, extrapolated to the run's batch (:func:`vita_bench.recipes.extrapolate`).
+    ``settings``: config overrides on top of the recipe, ``KEY=VALUE`` joined by ``+``."""
+    overrides = dict(kv.split("=", 1) for kv in settings.split("+") if kv)
+    run = plan_run(task, policy, obs, None if recipe == "paper" else recipe, overrides=overrides)
     size = camera_size(task, run.config) if obs == "image" else None
     store = random_store(task, size)
     runner = build_runner(policy, task, obs, store.attrs["stats"], config=run.config)
@@ -105,7 +109,7 @@ def time_steps(task: str, policy: str, recipe: str, threads: int, precision: str
     return {
         "family": get_task(task).family, "task": task, "policy": policy, "obs": obs, "recipe": recipe,
         "image": "{}x{}".format(*size) if size else "-", "encoder": run.config.vision_backbone if size else "state MLP",
-        "params": sum(p.numel() for p in runner.parameters()), "batch": full,
+        "settings": settings or "-", "params": sum(p.numel() for p in runner.parameters()), "batch": full,
         "compile": "on" if compiled else "off", "compile s": round(compile_s, 1),
         "timed at": f"2, {batch}" if batch else str(full), "threads": threads, "precision": precision,
         "data ms": round(data_mean * 1000, 1), "step ms": round(step_mean * 1000, 1),
@@ -125,15 +129,19 @@ def main() -> None:
     p.add_argument("--precisions", default="fp32,bf16")
     p.add_argument("--steps", type=int, default=5, help="timed steps per row (after one untimed)")
     p.add_argument("--paper-batch", type=int, default=8, help="rows the paper recipe is timed at")
+    p.add_argument("--settings", default="", help="config overrides on top of the recipe, one row each: "
+                   "KEY=VALUE joined by '+', sets separated by ',' (an empty set is the recipe itself), "
+                   "e.g. ',euler_steps=3'")
     args = p.parse_args()
     rows = []
     grid = itertools.product(args.families.split(","), args.policies.split(","), args.recipes.split(","),
                              (int(t) for t in args.threads.split(",")), args.precisions.split(","),
-                             (c == "on" for c in args.compile.split(",")))
-    for family, policy, recipe, threads, precision, compiled in grid:
+                             (c == "on" for c in args.compile.split(",")), args.settings.split(","))
+    for family, policy, recipe, threads, precision, compiled, settings in grid:
         batch = args.paper_batch if recipe == "paper" and args.obs == "image" else None
         steps = min(args.steps, 2) if batch else args.steps
-        rows.append(time_steps(FAMILY_TASKS[family], policy, recipe, threads, precision, steps, batch, args.obs, compiled))
+        rows.append(time_steps(FAMILY_TASKS[family], policy, recipe, threads, precision, steps, batch, args.obs, compiled,
+                               settings))
         print(" ".join(f"{k}={v}" for k, v in rows[-1].items()), flush=True)
     print(pd.DataFrame(rows).to_string(index=False))
     print(f"CPU: {cpu_model()}, {os.cpu_count()} CPUs; torch {torch.__version__}")
