@@ -51,6 +51,25 @@ def test_hyperparameters_come_from_the_yaml_and_set_changes_the_run():
     assert resolve("ppo", "CloseBox").reward == "dense" and resolve("ppo", "PushT").reward == "env"
     assert all(resolve(algo, task).hold_success for algo in ("ppo", "sac") for task in ("PushT", "Can", "CloseBox"))
     assert plan_rl("PushT", "sac", "state", 0, {"hold_success": "false"}).spec.run_id != base.spec.run_id
+    td3 = [resolve("td3", task) for task in ("PushT", "ThreadNeedle", "Can", "CloseBox")]
+    assert [hp.reward for hp in td3] == ["env", "env", "dense", "dense"]
+    assert all(hp.hold_success and hp.action_noise == 0.1 and hp.values["policy_delay"] == 2 for hp in td3)
+
+
+@pytest.mark.parametrize("noise", [0.3, 0.0])
+def test_action_noise_is_the_models_gaussian_exploration_noise(workdir, noise):
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    from vita_bench.rl.train import build_model, make_training_env
+
+    run = plan_rl("PushT", "td3", "state", 0, {"action_noise": str(noise), "buffer_size": "100"})
+    model = build_model(run, make_training_env(run))
+    if noise:
+        assert isinstance(model.action_noise, NormalActionNoise)
+        assert np.array_equal(model.action_noise._sigma, [noise, noise]) and not model.action_noise._mu.any()
+    else:
+        assert model.action_noise is None  # the actor's own actions
+    assert plan_rl("PushT", "td3", "state", 0, {"action_noise": "0.2"}).spec.run_id != run.spec.run_id
 
 
 class SucceedsAtStep3(gym.Env):
@@ -83,7 +102,10 @@ def test_success_hold_pays_the_success_steps_reward_over_one_minus_gamma():
     (["--set", "policy_kwargs={features_extractor_class: x}"], "bad policy_kwargs"),
     (["--set", "n_timesteps=0"], "expected a number >= 1"),
     (["--set", "hold_success=sometimes"], "expected true or false"),
+    (["--set", "action_noise=0.1"], "ppo takes no exploration noise (an off-policy algorithm does: sac, td3)"),
+    (["--algo", "td3", "--set", "action_noise=-1"], "bad value -1 for action_noise: expected a number >= 0"),
 ])
 def test_bad_rl_input_is_one_line(workdir, capsys, extra, message):
-    assert main(["rl", "--algo", "ppo", "--task", "PushT", *extra, *QUICK]) == 2
+    algo = extra[1] if extra[0] == "--algo" else "ppo"
+    assert main(["rl", "--algo", algo, "--task", "PushT", *extra[2 if extra[0] == "--algo" else 0:], *QUICK]) == 2
     assert message in one_error_line(capsys)

@@ -167,3 +167,14 @@ def test_periodic_checkpoints_are_saved_and_change_nothing(workdir):
     assert main(["eval", "--checkpoint", str(workdir / "saving" / "checkpoints" / "32" / "checkpoint.pt"),
                  *QUICK]) == 0
 
+
+
+def test_a_residual_td3_without_noise_trains_and_evaluates_as_its_own_origin(workdir, vita_checkpoint):
+    """TD3 with ``action_noise: 0`` and a zeroed last layer: an exploration-free residual over the base."""
+    assert main(["rl", "--algo", "td3", "--task", "PushT", "--residual-over", str(vita_checkpoint), *TINY_SAC,
+                 "--set", "action_noise=0", "--set", "residual_init=zero", *QUICK]) == 0
+    directory = next(workdir.glob("runs/PushT/sb3-td3-residual-state-seed42-*"))
+    ckpt = Checkpoint.load(directory / "last.pt")
+    assert ckpt.run.rl.algo == "td3" and ckpt.run.rl.source == "residual"
+    base = Checkpoint.load(vita_checkpoint).run
+    assert pd.read_csv(workdir / "results" / "results.csv").origin.tolist() == [f"td3-residual-over-vita-{base.run_id}"]

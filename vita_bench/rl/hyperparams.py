@@ -5,8 +5,9 @@ and ``normalize`` (``true``, ``false`` or VecNormalize's keyword arguments), vit
 and ``hold_success`` (:mod:`vita_bench.envs.dense_rewards`; the success step pays its reward over
 ``1 - gamma``, default false) and ``residual_scale`` (``--residual-over`` runs only: the largest
 correction as a fraction of the action half range, default 0.1) and ``checkpoint_every`` (a
-checkpoint every N steps, default 0: none; not part of the run's identity), and every other key is
-an argument of the SB3 algorithm.
+checkpoint every N steps, default 0: none; not part of the run's identity) and ``action_noise`` (SAC
+and TD3: the standard deviation of Gaussian noise on the action in [-1, 1], SB3's ``NormalActionNoise``;
+default 0: none), and every other key is an argument of the SB3 algorithm.
 
 Residual runs of an off-policy algorithm (SAC, TD3, DDPG) also take :data:`RESIDUAL_DEFAULTS`:
 ``exploration_ramp`` / ``exploration_unit`` (:mod:`vita_bench.rl.exploration`), ``demo_episodes`` /
@@ -41,7 +42,7 @@ RESIDUAL_DEFAULTS = {"exploration_ramp": 0, "exploration_unit": "episode", "demo
 """The residual-only keys beside ``residual_scale``, with their defaults (all off)."""
 RESIDUAL_KEYS = ("residual_scale", *RESIDUAL_DEFAULTS)
 META_KEYS = ("n_envs", "n_timesteps", "policy_kwargs", "normalize", "reward", "hold_success", "residual_scale",
-             "checkpoint_every", *RESIDUAL_DEFAULTS)
+             "checkpoint_every", "action_noise", *RESIDUAL_DEFAULTS)
 NOT_IDENTITY = ("checkpoint_every", "demo_seed")
 """Keys left out of the run's identity: ``checkpoint_every`` changes what is saved, not the weights;
 the demos are named by their content's fingerprint (:attr:`Hyperparameters.demos_fingerprint`)."""
@@ -69,6 +70,11 @@ class Hyperparameters:
     def checkpoint_every(self) -> int:
         """Save a periodic checkpoint every this many steps (0: only at the end)."""
         return int(self.values.get("checkpoint_every", 0))
+
+    @property
+    def action_noise(self) -> float:
+        """Standard deviation of the Gaussian noise added to an off-policy actor's action in [-1, 1] (0: none)."""
+        return float(self.values.get("action_noise", 0.0))
 
     @property
     def reward(self) -> str:
@@ -195,6 +201,12 @@ def check(algo: str, task: str, values: dict[str, Any]) -> None:
     if values.get("reward") == "sparse" and values.get("hold_success", False):
         raise UsageError("reward sparse pays 1 once, at success: it needs hold_success false "
                          "(--set hold_success=false)")
+    noise = values.get("action_noise", 0.0)
+    if "action_noise" in values and "action_noise" not in accepted:
+        raise UsageError(f"action_noise: {algo} takes no exploration noise (an off-policy algorithm does: sac, td3)")
+    if isinstance(noise, bool) or not isinstance(noise, (int, float)) or not 0 <= noise < float("inf"):
+        raise UsageError(f"bad value {noise!r} for action_noise: expected a number >= 0 (the standard deviation of "
+                         "the Gaussian noise on the action in [-1, 1]; 0: none)")
     check_residual(values)
     normalize = values.get("normalize", False)
     if not isinstance(normalize, (bool, dict)):

@@ -199,6 +199,33 @@ def make_training_env(run: RLRun):
     return VecNormalize(venv, **kwargs)
 
 
+def build_model(run: RLRun, venv, device: torch.device = torch.device("cpu"), say: Say = print):
+    """The run's SB3 model on ``venv``: its hyperparameters, Gaussian action noise when ``action_noise`` is
+    set, and for a residual the schedule, warm-up, zeroed last layer and demo-seeded buffer it names."""
+    spec, hp = run.spec, run.hyperparameters
+    residual_agent = run.base is not None and spec.rl.algo in OFF_POLICY
+    agent_class = residual_agent_class(spec.rl.algo) if residual_agent else algorithm_class(spec.rl.algo)
+    kwargs = dict(hp.algorithm_kwargs)
+    if hp.action_noise:
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        dim = venv.action_space.shape[-1]
+        kwargs["action_noise"] = NormalActionNoise(np.zeros(dim), np.full(dim, hp.action_noise))
+    try:
+        model = agent_class(
+            "MlpPolicy" if spec.obs_mode == "state" else "MultiInputPolicy", venv, seed=spec.seed, device=device,
+            policy_kwargs=hp.policy_kwargs, verbose=0, **kwargs)
+    except (TypeError, ValueError, AssertionError) as exc:  # SB3 checks its arguments with asserts
+        raise UsageError(f"{spec.rl.algo} cannot run with these hyperparameters ({type(exc).__name__}: {exc})") from exc
+    if residual_agent:
+        model.configure_residual(hp.exploration, hp.critic_warmup, spec.seed)
+    if run.base is not None and hp.residual_init == "zero":
+        zero_final_layer(model, spec.rl.algo)
+    if run.demos:
+        seed_replay_buffer(run, model, say)
+    return model
+
+
 def train_rl(run: RLRun, directory: str | Path, device: torch.device = torch.device("cpu"),
              progress: bool = True, say: Say = print) -> RLResult:
     """Train the run (or find it complete in ``directory``) and save it as model.zip + last.pt."""
@@ -213,20 +240,7 @@ def train_rl(run: RLRun, directory: str | Path, device: torch.device = torch.dev
     directory.mkdir(parents=True, exist_ok=True)
     say(f"training {spec.describe()} on {device} -> {directory}")
     venv = make_training_env(run)
-    residual_agent = run.base is not None and spec.rl.algo in OFF_POLICY
-    agent_class = residual_agent_class(spec.rl.algo) if residual_agent else algorithm_class(spec.rl.algo)
-    try:
-        model = agent_class(
-            "MlpPolicy" if spec.obs_mode == "state" else "MultiInputPolicy", venv, seed=spec.seed, device=device,
-            policy_kwargs=hp.policy_kwargs, verbose=0, **hp.algorithm_kwargs)
-    except (TypeError, ValueError, AssertionError) as exc:  # SB3 checks its arguments with asserts
-        raise UsageError(f"{spec.rl.algo} cannot run with these hyperparameters ({type(exc).__name__}: {exc})") from exc
-    if residual_agent:
-        model.configure_residual(hp.exploration, hp.critic_warmup, spec.seed)
-    if run.base is not None and hp.residual_init == "zero":
-        zero_final_layer(model, spec.rl.algo)
-    if run.demos:
-        seed_replay_buffer(run, model, say)
+    model = build_model(run, venv, device, say)
     model.set_logger(configure(str(directory), ["csv"]))  # the learning curve: progress.csv
     callbacks = [_progress_callback(hp.n_timesteps, f"{spec.rl.algo} {spec.task}", progress)]
     if hp.checkpoint_every:
