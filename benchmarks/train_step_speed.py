@@ -133,6 +133,8 @@ def main() -> None:
                    "KEY=VALUE joined by '+', sets separated by ',' (an empty set is the recipe itself), "
                    "e.g. ',euler_steps=3'")
     args = p.parse_args()
+    if any("=" not in kv for settings in args.settings.split(",") for kv in settings.split("+") if kv):
+        p.error(f"bad --settings {args.settings!r}: expected KEY=VALUE entries joined by '+', sets separated by ','")
     rows = []
     grid = itertools.product(args.families.split(","), args.policies.split(","), args.recipes.split(","),
                              (int(t) for t in args.threads.split(",")), args.precisions.split(","),

@@ -17,3 +17,9 @@ def test_each_settings_set_is_a_row_of_its_own():
     rows = [line for line in out.splitlines() if line.startswith("family=pusht")]
     assert len(rows) == 2, out
     assert "settings=- " in rows[0] and "settings=euler_steps=2+ot_pairing=false " in rows[1], out
+
+
+def test_a_malformed_settings_entry_is_one_error_line():
+    done = subprocess.run([sys.executable, str(SCRIPT), "--settings", "euler_steps"], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 2 and "bad --settings 'euler_steps': expected KEY=VALUE" in done.stderr
