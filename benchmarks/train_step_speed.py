@@ -37,9 +37,11 @@ import numpy as np
 import pandas as pd
 import torch
 
+from vita_bench.cli.options import parse_overrides
 from vita_bench.datasets.sampler import WindowSampler
 from vita_bench.datasets.store import EpisodeStore
 from vita_bench.envs import get_task
+from vita_bench.errors import UsageError
 from vita_bench.pipeline import plan_run
 from vita_bench.policies.runner import build_runner, camera_size
 from vita_bench.recipes import extrapolate, identity_stats
@@ -62,11 +64,11 @@ def random_store(task: str, image_size: tuple[int, int] | None) -> EpisodeStore:
 
 
 def time_steps(task: str, policy: str, recipe: str, threads: int, precision: str, steps: int,
-               batch: int | None, obs: str = "image", compiled: bool = False, settings: str = "") -> dict:
+               batch: int | None, obs: str = "image", compiled: bool = False,
+               overrides: dict[str, str] | None = None) -> dict:
     """One row: ``steps`` timed optimizer steps at the run's batch, or (``batch`` given) at batch 2
     and ``batch``, extrapolated to the run's batch (:func:`vita_bench.recipes.extrapolate`).
-    ``settings``: config overrides on top of the recipe, ``KEY=VALUE`` joined by ``+``."""
-    overrides = dict(kv.split("=", 1) for kv in settings.split("+") if kv)
+    ``overrides``: config settings on top of the recipe (``--set``'s)."""
     run = plan_run(task, policy, obs, None if recipe == "paper" else recipe, overrides=overrides)
     size = camera_size(task, run.config) if obs == "image" else None
     store = random_store(task, size)
@@ -109,7 +111,8 @@ def time_steps(task: str, policy: str, recipe: str, threads: int, precision: str
     return {
         "family": get_task(task).family, "task": task, "policy": policy, "obs": obs, "recipe": recipe,
         "image": "{}x{}".format(*size) if size else "-", "encoder": run.config.vision_backbone if size else "state MLP",
-        "settings": settings or "-", "params": sum(p.numel() for p in runner.parameters()), "batch": full,
+        "settings": "+".join(f"{k}={v}" for k, v in (overrides or {}).items()) or "-",
+        "params": sum(p.numel() for p in runner.parameters()), "batch": full,
         "compile": "on" if compiled else "off", "compile s": round(compile_s, 1),
         "timed at": f"2, {batch}" if batch else str(full), "threads": threads, "precision": precision,
         "data ms": round(data_mean * 1000, 1), "step ms": round(step_mean * 1000, 1),
@@ -133,17 +136,19 @@ def main() -> None:
                    "KEY=VALUE joined by '+', sets separated by ',' (an empty set is the recipe itself), "
                    "e.g. ',euler_steps=3'")
     args = p.parse_args()
-    if any("=" not in kv for settings in args.settings.split(",") for kv in settings.split("+") if kv):
+    try:
+        variants = [parse_overrides(text.split("+") if text else []) for text in args.settings.split(",")]
+    except UsageError:
         p.error(f"bad --settings {args.settings!r}: expected KEY=VALUE entries joined by '+', sets separated by ','")
     rows = []
     grid = itertools.product(args.families.split(","), args.policies.split(","), args.recipes.split(","),
                              (int(t) for t in args.threads.split(",")), args.precisions.split(","),
-                             (c == "on" for c in args.compile.split(",")), args.settings.split(","))
-    for family, policy, recipe, threads, precision, compiled, settings in grid:
+                             (c == "on" for c in args.compile.split(",")), variants)
+    for family, policy, recipe, threads, precision, compiled, overrides in grid:
         batch = args.paper_batch if recipe == "paper" and args.obs == "image" else None
         steps = min(args.steps, 2) if batch else args.steps
         rows.append(time_steps(FAMILY_TASKS[family], policy, recipe, threads, precision, steps, batch, args.obs, compiled,
-                               settings))
+                               overrides))
         print(" ".join(f"{k}={v}" for k, v in rows[-1].items()), flush=True)
     print(pd.DataFrame(rows).to_string(index=False))
     print(f"CPU: {cpu_model()}, {os.cpu_count()} CPUs; torch {torch.__version__}")
