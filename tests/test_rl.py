@@ -96,16 +96,15 @@ def test_success_hold_pays_the_success_steps_reward_over_one_minus_gamma():
         SuccessHold(SucceedsAtStep3(), gamma=1.0)
 
 
-@pytest.mark.parametrize("extra, message", [
-    (["--set", "gama=0.9"], "unknown ppo hyperparameter gama"),
-    (["--set", "reward=shaped"], "valid values: env, dense"),
-    (["--set", "policy_kwargs={features_extractor_class: x}"], "bad policy_kwargs"),
-    (["--set", "n_timesteps=0"], "expected a number >= 1"),
-    (["--set", "hold_success=sometimes"], "expected true or false"),
-    (["--set", "action_noise=0.1"], "ppo takes no exploration noise (an off-policy algorithm does: sac, td3)"),
-    (["--algo", "td3", "--set", "action_noise=-1"], "bad value -1 for action_noise: expected a number >= 0"),
+@pytest.mark.parametrize("algo, extra, message", [
+    ("ppo", ["--set", "gama=0.9"], "unknown ppo hyperparameter gama"),
+    ("ppo", ["--set", "reward=shaped"], "valid values: env, dense"),
+    ("ppo", ["--set", "policy_kwargs={features_extractor_class: x}"], "bad policy_kwargs"),
+    ("ppo", ["--set", "n_timesteps=0"], "expected a number >= 1"),
+    ("ppo", ["--set", "hold_success=sometimes"], "expected true or false"),
+    ("ppo", ["--set", "action_noise=0.1"], "ppo takes no exploration noise (an off-policy algorithm does: sac, td3)"),
+    ("td3", ["--set", "action_noise=-1"], "bad value -1 for action_noise: expected a number >= 0"),
 ])
-def test_bad_rl_input_is_one_line(workdir, capsys, extra, message):
-    algo = extra[1] if extra[0] == "--algo" else "ppo"
-    assert main(["rl", "--algo", algo, "--task", "PushT", *extra[2 if extra[0] == "--algo" else 0:], *QUICK]) == 2
+def test_bad_rl_input_is_one_line(workdir, capsys, algo, extra, message):
+    assert main(["rl", "--algo", algo, "--task", "PushT", *extra, *QUICK]) == 2
     assert message in one_error_line(capsys)

@@ -201,12 +201,10 @@ def check(algo: str, task: str, values: dict[str, Any]) -> None:
     if values.get("reward") == "sparse" and values.get("hold_success", False):
         raise UsageError("reward sparse pays 1 once, at success: it needs hold_success false "
                          "(--set hold_success=false)")
-    noise = values.get("action_noise", 0.0)
     if "action_noise" in values and "action_noise" not in accepted:
         raise UsageError(f"action_noise: {algo} takes no exploration noise (an off-policy algorithm does: sac, td3)")
-    if isinstance(noise, bool) or not isinstance(noise, (int, float)) or not 0 <= noise < float("inf"):
-        raise UsageError(f"bad value {noise!r} for action_noise: expected a number >= 0 (the standard deviation of "
-                         "the Gaussian noise on the action in [-1, 1]; 0: none)")
+    _nonnegative(values.get("action_noise", 0.0), "action_noise",
+                 "the standard deviation of the Gaussian noise on the action in [-1, 1]; 0: none")
     check_residual(values)
     normalize = values.get("normalize", False)
     if not isinstance(normalize, (bool, dict)):
@@ -225,6 +223,11 @@ def _whole(values: dict[str, Any], key: str, meaning: str, upper: int | None = N
         raise UsageError(f"bad value {value!r} for {key}: expected a whole number >= 0{bound} ({meaning})")
 
 
+def _nonnegative(value: Any, key: str, meaning: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value < float("inf"):
+        raise UsageError(f"bad value {value!r} for {key}: expected a number >= 0 ({meaning})")
+
+
 def check_residual(values: dict[str, Any]) -> None:
     """The residual-only keys' values (whether the run is a residual is :func:`check_residual_use`'s)."""
     ExplorationSchedule(values.get("exploration_ramp", 0), values.get("exploration_unit", "episode"))
@@ -233,10 +236,8 @@ def check_residual(values: dict[str, Any]) -> None:
     _whole(values, "critic_warmup", "gradient steps that train the critic only; 0: none")
     if values.get("residual_init", "sb3") not in INITS:
         raise UsageError(f"bad value {values['residual_init']!r} for residual_init; valid values: {', '.join(INITS)}")
-    penalty = values.get("residual_penalty", 0.0)
-    if isinstance(penalty, bool) or not isinstance(penalty, (int, float)) or not 0 <= penalty < float("inf"):
-        raise UsageError(f"bad value {penalty!r} for residual_penalty: expected a number >= 0 (the reward a step "
-                         "loses per unit of the residual's mean square; 0: off)")
+    _nonnegative(values.get("residual_penalty", 0.0), "residual_penalty",
+                 "the reward a step loses per unit of the residual's mean square; 0: off")
     ratio = values.get("demo_ratio", RESIDUAL_DEFAULTS["demo_ratio"])
     if isinstance(ratio, bool) or not isinstance(ratio, (int, float)) or not 0 < ratio < 1:
         raise UsageError(f"bad value {ratio!r} for demo_ratio: expected a number in (0, 1), the demos' share of "
