@@ -1,5 +1,5 @@
 """The residual recipe's parts (`vita-bench rl --residual-over` hyperparameters): the bound, the
-exploration schedule, the demo-seeded replay buffer, the critic warm-up, the sparse reward, and
+exploration schedule, the demo-seeded replay buffer, the critic warm-up, the actor anchor, the sparse reward, and
 that each is part of the run's identity while a repeated or resumed run is the same run."""
 
 from __future__ import annotations
@@ -137,6 +137,34 @@ def test_the_critic_warmup_moves_the_critic_and_not_the_actor(vita_checkpoint):
     assert not all(torch.equal(v, moved.actor.state_dict()[k]) for k, v in fresh.actor.state_dict().items())
 
 
+def tiny_td3(vita_checkpoint, actor_anchor: float = 0.0):
+    from stable_baselines3.common.env_util import make_vec_env
+
+    venv = make_vec_env(lambda: residual_env(vita_checkpoint, 0.05, reward="env"), n_envs=1, seed=0)
+    model = residual_agent_class("td3")("MlpPolicy", venv, seed=0, learning_starts=16, batch_size=16, buffer_size=1000,
+                                        policy_delay=1, policy_kwargs={"net_arch": [16]})
+    model.configure_residual(ExplorationSchedule(), 0, seed=0, actor_anchor=actor_anchor)
+    zero_final_layer(model, "td3")
+    return model
+
+
+def test_the_actor_anchor_is_td3_bc_objective_and_holds_the_residual_near_zero(vita_checkpoint):
+    """The actor's objective becomes Q / mean|Q| - anchor * mean(r^2); the critic's own forward (its
+    loss and target) is unchanged; from a zero residual, a strong anchor keeps it near 0, the base."""
+    plain, anchored = tiny_td3(vita_checkpoint), tiny_td3(vita_checkpoint, actor_anchor=2.0)
+    obs = torch.as_tensor(np.random.default_rng(0).normal(0, 3, (32, *plain.observation_space.shape)), dtype=torch.float32)
+    actions = torch.rand(32, 2) * 2 - 1
+    q = plain.critic.q1_forward(obs, actions)
+    expected = q / q.abs().mean() - 2.0 * actions.pow(2).mean(dim=1, keepdim=True)
+    assert torch.allclose(anchored.critic.q1_forward(obs, actions), expected)
+    assert torch.equal(anchored.critic(obs, actions)[0], q)  # same seed, same weights: the critic's Q as before
+    plain.learn(300)
+    held = tiny_td3(vita_checkpoint, actor_anchor=100.0).learn(300)
+    states = plain.replay_buffer.observations[:300, 0]
+    drift = [np.abs(m.predict(states, deterministic=True)[0]).mean() for m in (plain, held)]
+    assert drift[1] < 0.5 * drift[0], drift
+
+
 def test_the_demo_seeded_buffer_holds_the_demos_and_samples_them_half_the_time(vita_checkpoint, pusht_store_path):
     store = EpisodeStore.load(pusht_store_path)
     episodes = [store.episode(i) for i in range(2)]
@@ -221,10 +249,13 @@ def test_each_part_is_part_of_the_run_identity(vita_checkpoint, pusht_store_path
     ids.add(plan(vita_checkpoint, pusht_store_path, residual_init="zero").spec.run_id)
     ids.add(plan(vita_checkpoint, pusht_store_path, residual_penalty=0.1).spec.run_id)
     ids.add(plan_rl("PushT", "sac", "state", 1, {}, vita_checkpoint).spec.run_id)  # dense env reward, held
-    assert len(ids | {plain}) == 11
+    td3 = {"reward": "sparse", "hold_success": "false"}
+    ids.add(plan_rl("PushT", "td3", "state", 1, td3, vita_checkpoint).spec.run_id)
+    ids.add(plan_rl("PushT", "td3", "state", 1, {**td3, "actor_anchor": "0.4"}, vita_checkpoint).spec.run_id)
+    assert len(ids | {plain}) == 13
     # at their defaults the new keys name no other run (runs named before them keep their ids)
     assert plan(vita_checkpoint, pusht_store_path, exploration_ramp=0, critic_warmup=0, demo_episodes=0,
-                demo_ratio=0.5, residual_init="sb3", residual_penalty=0.0).spec.run_id == plain
+                demo_ratio=0.5, residual_init="sb3", residual_penalty=0.0, actor_anchor=0.0).spec.run_id == plain
 
 
 def test_a_repeated_or_resumed_run_with_the_same_seed_is_the_same_run(workdir, vita_checkpoint, pusht_store_path,
@@ -250,6 +281,7 @@ def test_a_repeated_or_resumed_run_with_the_same_seed_is_the_same_run(workdir, v
     (["--set", "critic_warmup=0.5"], "critic_warmup: expected a whole number >= 0"),
     (["--set", "residual_init=small"], "valid values: sb3, zero"),
     (["--set", "residual_penalty=-1"], "residual_penalty: expected a number >= 0"),
+    (["--set", "actor_anchor=nan"], "actor_anchor: expected a number >= 0"),
     (["--set", "reward=sparse"], "needs hold_success false"),
     (["--set", "demo_episodes=99", "--set", "reward=sparse", "--set", "hold_success=false"], "holds only 3"),
     (["--set", "demo_episodes=1"], "records no rewards"),
@@ -268,6 +300,9 @@ def test_recipe_keys_need_a_residual_and_an_off_policy_algorithm(workdir, capsys
     assert main(["rl", "--algo", "ppo", "--task", "PushT", "--residual-over", str(vita_checkpoint),
                  "--set", "critic_warmup=10", *QUICK]) == 2
     assert "valid: sac, td3, ddpg" in one_error_line(capsys)
+    assert main(["rl", "--algo", "sac", "--task", "PushT", "--residual-over", str(vita_checkpoint),
+                 "--set", "actor_anchor=0.4", *QUICK]) == 2
+    assert "valid: td3, ddpg (got --algo sac)" in one_error_line(capsys)
     assert main(["rl", "--algo", "sac", "--task", "PushT", "--residual-over", str(vita_checkpoint),
                  "--demos-path", str(pusht_store_path), *QUICK]) == 2
     assert "give --set demo_episodes=N" in one_error_line(capsys)

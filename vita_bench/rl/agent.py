@@ -6,6 +6,10 @@
 - A critic warm-up: the first ``critic_warmup`` gradient steps train the critic only, so the actor
   moves off its initial output only once the critic has learned what the data is worth (the
   actor's and the entropy coefficient's optimizers skip their steps until then).
+- An actor anchor (TD3 and DDPG): the actor maximizes ``Q / mean|Q| - actor_anchor * mean(r^2)``,
+  TD3+BC's objective (arXiv 2106.06860, its alpha = 1 / ``actor_anchor``) with the frozen base as the
+  behaviour policy, whose action is the residual ``r = 0``: a correction must raise the critic's
+  value by more than it moves away from the base.
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ from vita_bench.rl.sb3.modeling import algorithm_class
 
 OFF_POLICY = ("sac", "td3", "ddpg")
 """The algorithms a residual's schedule, demo buffer and critic warm-up apply to."""
+ANCHORED = ("td3", "ddpg")
+"""The algorithms whose actor loss is ``-critic.q1_forward(s, actor(s))``, which the anchor reshapes."""
 INITS = ("sb3", "zero")
 """``residual_init``: SB3's initialization, or the actor's last layer zeroed."""
 
@@ -50,14 +56,31 @@ def actor_frozen(model):
             del optimizer.step
 
 
+def anchor_actor(model, weight: float) -> None:
+    """Make the actor's objective TD3+BC's with the base as the behaviour (see the module's text).
+
+    TD3 and DDPG call ``critic.q1_forward`` only for the actor's loss (the critic's own loss and its
+    target use ``critic(...)``), so shadowing it on this critic object changes that loss alone."""
+    q1_forward = type(model.critic).q1_forward.__get__(model.critic)
+
+    def anchored(observations, actions):
+        q = q1_forward(observations, actions)
+        return q / q.abs().mean().detach().clamp_min(1e-6) - weight * actions.pow(2).mean(dim=1, keepdim=True)
+
+    model.critic.q1_forward = anchored
+
+
 class ResidualAgent:
     """Mixed into an SB3 off-policy algorithm by :func:`residual_agent_class`."""
 
     exploration: ExplorationSchedule = ExplorationSchedule()
     critic_warmup: int = 0
 
-    def configure_residual(self, exploration: ExplorationSchedule, critic_warmup: int, seed: int) -> None:
+    def configure_residual(self, exploration: ExplorationSchedule, critic_warmup: int, seed: int,
+                           actor_anchor: float = 0.0) -> None:
         self.exploration, self.critic_warmup = exploration, int(critic_warmup)
+        if actor_anchor:
+            anchor_actor(self, actor_anchor)
         self._gate_rng = np.random.default_rng(seed)  # its own stream: SB3's generators draw as without it
         self._gates: np.ndarray | None = None
 

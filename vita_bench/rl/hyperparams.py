@@ -12,7 +12,8 @@ default 0: none), and every other key is an argument of the SB3 algorithm.
 Residual runs of an off-policy algorithm (SAC, TD3, DDPG) also take :data:`RESIDUAL_DEFAULTS`:
 ``exploration_ramp`` / ``exploration_unit`` (:mod:`vita_bench.rl.exploration`), ``demo_episodes`` /
 ``demo_seed`` / ``demo_ratio`` (:mod:`vita_bench.rl.demo_buffer`), ``critic_warmup`` and
-``residual_init`` (:mod:`vita_bench.rl.agent`; ``residual_init`` also for PPO and A2C), and every
+``residual_init`` (:mod:`vita_bench.rl.agent`; ``residual_init`` also for PPO and A2C), TD3's and DDPG's
+``actor_anchor`` (the same module: TD3+BC's actor objective with the base as the behaviour), and every
 residual run ``residual_penalty`` (each step's reward less that times the mean square of the residual
 in [-1, 1], online and in the demos alike: a correction has to pay for itself). At their defaults
 they are no part of the run's identity, so runs named before they existed keep their ids.
@@ -32,13 +33,14 @@ import yaml
 from vita_bench.envs.dense_rewards import REWARDS
 from vita_bench.errors import UsageError
 from vita_bench.rl import RL_ALGOS
-from vita_bench.rl.agent import INITS
+from vita_bench.rl.agent import ANCHORED, INITS
 from vita_bench.rl.exploration import ExplorationSchedule
 from vita_bench.rl.sb3.modeling import ACTIVATION_MODULES, algorithm_class
 from vita_bench.runspec import short_hash
 
 RESIDUAL_DEFAULTS = {"exploration_ramp": 0, "exploration_unit": "episode", "demo_episodes": 0, "demo_seed": 0,
-                     "demo_ratio": 0.5, "critic_warmup": 0, "residual_init": "sb3", "residual_penalty": 0.0}
+                     "demo_ratio": 0.5, "critic_warmup": 0, "residual_init": "sb3", "residual_penalty": 0.0,
+                     "actor_anchor": 0.0}
 """The residual-only keys beside ``residual_scale``, with their defaults (all off)."""
 RESIDUAL_KEYS = ("residual_scale", *RESIDUAL_DEFAULTS)
 META_KEYS = ("n_envs", "n_timesteps", "policy_kwargs", "normalize", "reward", "hold_success", "residual_scale",
@@ -112,6 +114,10 @@ class Hyperparameters:
     @property
     def residual_penalty(self) -> float:
         return float(self._residual("residual_penalty"))
+
+    @property
+    def actor_anchor(self) -> float:
+        return float(self._residual("actor_anchor"))
 
     def _residual(self, key: str):
         return self.values.get(key, RESIDUAL_DEFAULTS[key])
@@ -238,6 +244,8 @@ def check_residual(values: dict[str, Any]) -> None:
         raise UsageError(f"bad value {values['residual_init']!r} for residual_init; valid values: {', '.join(INITS)}")
     _nonnegative(values.get("residual_penalty", 0.0), "residual_penalty",
                  "the reward a step loses per unit of the residual's mean square; 0: off")
+    _nonnegative(values.get("actor_anchor", 0.0), "actor_anchor",
+                 "the actor loss's weight on the residual's mean square, beside Q / mean|Q|; 0: off")
     ratio = values.get("demo_ratio", RESIDUAL_DEFAULTS["demo_ratio"])
     if isinstance(ratio, bool) or not isinstance(ratio, (int, float)) or not 0 < ratio < 1:
         raise UsageError(f"bad value {ratio!r} for demo_ratio: expected a number in (0, 1), the demos' share of "
@@ -245,7 +253,8 @@ def check_residual(values: dict[str, Any]) -> None:
 
 
 def check_residual_use(algo: str, overrides: dict[str, Any], residual: bool, off_policy: tuple[str, ...]) -> None:
-    """Residual-only keys need ``--residual-over``; the schedule, demos and warm-up an off-policy algorithm."""
+    """Residual-only keys need ``--residual-over``; the schedule, demos and warm-up an off-policy algorithm,
+    the actor anchor TD3 or DDPG."""
     given = [k for k in RESIDUAL_KEYS if k in overrides]
     if given and not residual:
         raise UsageError(f"{', '.join(given)}: hyperparameters of residual runs; give --residual-over CHECKPOINT")
@@ -253,3 +262,6 @@ def check_residual_use(algo: str, overrides: dict[str, Any], residual: bool, off
     if off and algo not in off_policy:
         raise UsageError(f"{', '.join(off)} need an off-policy algorithm; valid: {', '.join(off_policy)} "
                          f"(got --algo {algo})")
+    if overrides.get("actor_anchor") and algo not in ANCHORED:
+        raise UsageError(f"actor_anchor reshapes the actor loss of {' and '.join(ANCHORED)}; valid: "
+                         f"{', '.join(ANCHORED)} (got --algo {algo})")

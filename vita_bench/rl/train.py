@@ -218,7 +218,7 @@ def build_model(run: RLRun, venv, device: torch.device = torch.device("cpu"), sa
     except (TypeError, ValueError, AssertionError) as exc:  # SB3 checks its arguments with asserts
         raise UsageError(f"{spec.rl.algo} cannot run with these hyperparameters ({type(exc).__name__}: {exc})") from exc
     if residual_agent:
-        model.configure_residual(hp.exploration, hp.critic_warmup, spec.seed)
+        model.configure_residual(hp.exploration, hp.critic_warmup, spec.seed, hp.actor_anchor)
     if run.base is not None and hp.residual_init == "zero":
         zero_final_layer(model, spec.rl.algo)
     if run.demos:
