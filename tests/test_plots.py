@@ -61,7 +61,8 @@ def results_rows(n):
                          device="cpu", task=task, policy=policy, variant="default", obs_mode="image", preset="paper",
                          overrides="", steps=100, batch_size=8, demo_episodes=10, demo_seed=0, demo_store="",
                          origin="imitation",
-                         eval_checkpoint="last", episodes=50, eval_seed=0, precision="fp32", runtime="eager", seed=k,
+                         eval_checkpoint="last", episodes=50, eval_seed=0, precision="fp32", runtime="eager",
+                         action_steps=8, seed=k,
                          successes=successes, success_rate=successes / 50, best_success_rate=np.nan, metric_mean=np.nan,
                          metric_name="", latency_ms_median=1.0, head_latency_ms_median=1.0, peak_infer_mem_bytes=1,
                          params_total=10))

@@ -158,31 +158,34 @@ def test_whole_rows_written_by_the_store_read_back(tmp_path):
     assert list(frame.seed) == [0, 1] and isinstance(frame, pd.DataFrame)
 
 
-def _older_version(store):
-    """The store as a version before the ``runtime`` column wrote it (that column dropped from every line)."""
+def _older_version(store, dropped):
+    """The store as a version before the ``dropped`` columns wrote it (those dropped from every line)."""
     import csv
     import io
 
     rows = list(csv.reader(io.StringIO(store.read_text())))
-    at = rows[0].index("runtime")
+    keep = [i for i, name in enumerate(rows[0]) if name not in dropped]
     text = io.StringIO()
-    csv.writer(text, lineterminator="\n").writerows([r[:at] + r[at + 1:] for r in rows])
+    csv.writer(text, lineterminator="\n").writerows([[r[i] for i in keep] for r in rows])
     store.write_text(text.getvalue())
     return store.read_bytes()
 
 
-def test_a_store_of_an_earlier_version_is_read_refused_for_appends_and_upgraded_by_repair(workdir, capsys):
+@pytest.mark.parametrize("dropped", [("runtime", "action_steps"), ("action_steps",)])
+def test_a_store_of_an_earlier_version_is_read_refused_for_appends_and_upgraded_by_repair(workdir, capsys, dropped):
     store = write_store(workdir / "results" / "results.csv", 2)
-    before = _older_version(store)
+    before = _older_version(store, dropped)
     frame = read_results(store)
-    assert list(frame["runtime"]) == ["eager", "eager"] and len(leaderboard(frame)) >= 1
-    with pytest.raises(UsageError, match="written by an earlier vita-bench .*no runtime column.*results repair"):
+    runtimes = ["eager", "eager"] if "runtime" in dropped else ["runtime0", "runtime1"]  # a kept column keeps its text
+    assert list(frame["runtime"]) == runtimes and len(leaderboard(frame)) >= 1
+    assert frame["action_steps"].isna().all()  # an older row: the policy's own count
+    with pytest.raises(UsageError, match=f"written by an earlier vita-bench .*no {', '.join(dropped)} column.*results repair"):
         append_result(store, dummy_row(9))
     assert store.read_bytes() == before  # refused untouched
     assert main(["results", "repair", str(store)]) == 0
     assert "rewrote 1 file(s) of an earlier version" in capsys.readouterr().out
     upgraded = read_results(store)
-    assert list(upgraded["runtime"]) == ["eager", "eager"]
+    assert list(upgraded["runtime"]) == runtimes
     pd.testing.assert_frame_equal(upgraded, frame)  # every value kept
     append_result(store, dummy_row(9))
     assert len(read_results(store)) == 3

@@ -18,6 +18,7 @@ def rows(successes, episodes=10, metric=("coverage", 0.25)) -> pd.DataFrame:
         "steps": [300] * n, "batch_size": [8] * n, "demo_episodes": [10] * n, "demo_seed": [0] * n,
         "demo_store": [""] * n, "origin": ["imitation"] * n, "eval_checkpoint": ["last"] * n,
         "episodes": [episodes] * n, "eval_seed": [0] * n, "precision": ["fp32"] * n, "runtime": ["eager"] * n,
+        "action_steps": [8] * n,
         "seed": list(range(n)),
         "successes": list(successes), "success_rate": [s / episodes for s in successes],
         "best_success_rate": [None] * n, "best_success_episodes": [None] * n, "best_success_step": [None] * n,

@@ -222,6 +222,9 @@ class EvalProtocol:
     runtime: str = "eager"
     """``eager``, ``compile`` or ``onnx``: a graph computes the eager function up to rounding, so a
     runtime's rows are kept apart from eager's until their parity is shown."""
+    action_steps: int | None = None
+    """Actions executed of each predicted chunk before the next prediction; ``None``: the policy's own
+    ``n_action_steps`` (8 for the chunk policies, the paper's)."""
 
     def __post_init__(self) -> None:
         if self.episodes < 1:
@@ -234,10 +237,14 @@ class EvalProtocol:
             raise UsageError(f"unknown precision {self.precision!r}; valid: {', '.join(PRECISIONS)}")
         if self.runtime not in RUNTIMES:
             raise UsageError(f"unknown runtime {self.runtime!r}; valid: {', '.join(RUNTIMES)}")
+        if self.action_steps is not None and (isinstance(self.action_steps, bool) or self.action_steps < 1):
+            raise UsageError(f"--action-steps must be at least 1, got {self.action_steps}")
 
     @property
     def protocol_id(self) -> str:
         fields = dataclasses.asdict(self)
         if self.runtime == "eager":  # the runtime came later: eager protocols keep the ids they had
             del fields["runtime"]
+        if self.action_steps is None:  # as did the action steps
+            del fields["action_steps"]
         return short_hash(fields, 8)

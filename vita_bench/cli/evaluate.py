@@ -98,7 +98,7 @@ def cmd_eval(args) -> int:
     check_precision(args.precision, execution.device)  # before any training or rollout
     check_runtime(args.runtime, execution.device, args.precision)
     protocol = EvalProtocol(episodes=args.episodes, eval_seed=args.eval_seed, checkpoint=kind, precision=args.precision,
-                            runtime=args.runtime)
+                            runtime=args.runtime, action_steps=args.action_steps)
     pipeline.check_results(workspace.results)  # refuse before the work if the store can't take the row
     videos = video_request_from_args(args)
     if videos is not None and args.task is not None:  # before any training, when the task is named
@@ -151,5 +151,9 @@ def register(sub) -> None:
                    help="inference runtime of rollouts and latency: eager (default), compile (torch.compile with "
                         "inductor freezing) or onnx (ONNX Runtime, CPU, fp32 or int8; the 'onnx' extra; the graph is "
                         "cached beside the checkpoint); part of the protocol")
+    p.add_argument("--action-steps", type=positive_int, default=None, metavar="K",
+                   help="actions executed of each predicted chunk before the next prediction, 1 to the chunk's "
+                        "length (default: the policy's own, 8 for vita, fm, dp and act); part of the protocol. "
+                        "Periodic evaluations during training use the policy's own")
     add_video_args(p, "evaluation")
     p.set_defaults(func=cmd_eval, flag_defaults={name: p.get_default(name) for name in IGNORED_WITH_CHECKPOINT})

@@ -96,6 +96,8 @@ def evaluate_checkpoint(
     sha256 = file_sha256(checkpoint)
     runner = apply_inference(ckpt.build_runner().to(device), protocol.precision, protocol.runtime,
                              ExportCache.beside(checkpoint, sha256))
+    if protocol.action_steps is not None:
+        runner.set_action_steps(protocol.action_steps)
     spec = get_task(run.task)
     t0 = time.perf_counter()
     with compute_threads(device):
@@ -119,6 +121,7 @@ def evaluate_checkpoint(
         demo_store=(run.demos.store or "") if run.demos else "", origin=run.origin,
         protocol_id=protocol.protocol_id, eval_checkpoint=protocol.checkpoint, episodes=result.n,
         eval_seed=protocol.eval_seed, precision=protocol.precision, runtime=protocol.runtime,
+        action_steps=runner.spec.n_action_steps,
         envs=min(num_envs, protocol.episodes), vectorization=vectorization, batch_inference=batch_inference,
         checkpoint=str(checkpoint.resolve()), checkpoint_sha256=sha256, checkpoint_step=ckpt.step,  # found from any cwd
         successes=successes, success_rate=successes / result.n, success_ci_low=low, success_ci_high=high,

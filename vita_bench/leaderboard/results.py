@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from datetime import datetime, timezone
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from vita_bench.errors import UsageError
@@ -54,31 +55,35 @@ def _header(path: Path) -> list[str] | None:
         raise UsageError(f"results store {path} is unreadable ({type(exc).__name__}); it was left untouched") from exc
 
 
-ADDED_COLUMNS = {"runtime": "eager"}
-"""Columns added to the results schema since its first version, with the value an older row means:
-an older store is read as if it had them, and ``results repair`` rewrites it with them."""
+ADDED_COLUMNS = {"runtime": "eager", "action_steps": ""}
+"""Columns added to the results schema since its first version, oldest first, with the CSV text an
+older row means (``action_steps`` empty: the policy's own count): an older store is read as if it had
+them, and ``results repair`` rewrites it with them."""
 
 
-def _older_columns(columns: Sequence[str]) -> list[str]:
-    return [c for c in columns if c not in ADDED_COLUMNS]
+def _older_headers(columns: Sequence[str]) -> list[list[str]]:
+    """The headers earlier versions wrote for ``columns``: without every added column, then with the
+    oldest of them, and so on (none for a file that has no added column, as the episodes' has not)."""
+    added = list(ADDED_COLUMNS)
+    headers = [[c for c in columns if c not in added[k:]] for k in range(len(added))]
+    return [h for h in headers if h != list(columns)]
 
 
 def _check_schema(path: Path, columns: Sequence[str], kinds: dict, store: Path | None = None,
                   reading: bool = False) -> bool:
     """Refuse a file that exists and is not a store of ``columns`` holding whole rows only
     (``store``: the results store it belongs to, named in the repair hint). A store of an earlier
-    version (without :data:`ADDED_COLUMNS`) is accepted when ``reading``; True then."""
+    version (without some of :data:`ADDED_COLUMNS`) is accepted when ``reading``; True then."""
     header = _header(path)
     if header is None:
         return False
-    older = _older_columns(columns)
-    if header == older and older != list(columns):
+    if header in _older_headers(columns):
         if not reading:
-            added = ", ".join(c for c in columns if c in ADDED_COLUMNS)
+            added = ", ".join(c for c in columns if c not in header)
             raise UsageError(f"{path} was written by an earlier vita-bench (no {added} column), so this version "
                              f"does not append to it: `vita-bench results repair {store or path}` rewrites it in "
                              "this version's columns (it was left untouched)")
-        check_body(path, older, {c: k for c, k in kinds.items() if c in older}, store or path)
+        check_body(path, header, {c: k for c, k in kinds.items() if c in header}, store or path)
         return True
     if header != list(columns):
         missing = [c for c in columns if c not in header]
@@ -171,7 +176,8 @@ def read_results(path: str | Path) -> pd.DataFrame:
     try:
         frame = pd.read_csv(path, dtype=dict.fromkeys(TEXT_COLUMNS, str))
         if older:
-            frame = frame.assign(**ADDED_COLUMNS)[RESULT_COLUMNS]
+            missing = {c: v if v else np.nan for c, v in ADDED_COLUMNS.items() if c not in frame}
+            frame = frame.assign(**missing)[RESULT_COLUMNS]
         return frame
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
         raise UsageError(f"results store {path} is unreadable ({type(exc).__name__}); it was left untouched") from exc
@@ -220,7 +226,7 @@ def repair(path: str | Path) -> Repair:
     files = ((path, RESULT_COLUMNS, RESULT_KINDS), (episodes_path(path), EPISODE_COLUMNS, EPISODE_KINDS))
     for target, columns, _ in files:  # a foreign file is refused before a lock file is put beside it
         header = _header(target)
-        if header is not None and header not in (list(columns), _older_columns(columns)):
+        if header is not None and header not in [list(columns), *_older_headers(columns)]:
             _check_schema(target, columns, {})  # the one "not a results store" line
     report = Repair(0, 0, [])
     with locked(path):

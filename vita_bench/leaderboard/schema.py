@@ -50,6 +50,9 @@ class ResultRow:
     precision: str
     runtime: str
     """``eager``, ``compile`` or ``onnx`` (:mod:`vita_bench.policies.runtimes`)."""
+    action_steps: int | None
+    """Actions executed of each predicted chunk; empty in a row written before the column existed (the
+    policy's own count). The periodic evaluations behind ``best_success_rate`` use the policy's own."""
     # how the rollouts ran (recorded; results do not depend on it)
     envs: int
     vectorization: str
@@ -142,5 +145,5 @@ EPISODE_KINDS = column_kinds(EpisodeRow)
 RUN_COLUMNS = ["task", "policy", "variant", "obs_mode", "preset", "overrides", "steps", "batch_size",
                "demo_episodes", "demo_seed", "demo_store", "origin"]
 """The readable fields of ``config_id`` (every RunSpec field but the seed)."""
-PROTOCOL_COLUMNS = ["eval_checkpoint", "episodes", "eval_seed", "precision", "runtime"]
+PROTOCOL_COLUMNS = ["eval_checkpoint", "episodes", "eval_seed", "precision", "runtime", "action_steps"]
 """The readable fields of ``protocol_id``."""

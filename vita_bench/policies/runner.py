@@ -6,6 +6,8 @@ A :class:`PolicyRunner` owns a :class:`~vita_bench.policies.base.Policy` and the
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import torch
 from torch import nn
@@ -89,6 +91,13 @@ class PolicyRunner(nn.Module):
         self.runtime = "eager"
         self.engine = None
         """What computes chunks when not the eager policy (set by :func:`vita_bench.policies.runtimes.apply_inference`)."""
+
+    def set_action_steps(self, steps: int) -> None:
+        """Execute ``steps`` actions of each predicted chunk (the receding horizon), 1 to the chunk's length."""
+        if not 1 <= steps <= self.spec.horizon:
+            raise UsageError(f"--action-steps {steps}: policy {self.policy.name!r} predicts chunks of "
+                             f"{self.spec.horizon} action(s); valid: 1 to {self.spec.horizon}")
+        self.spec = dataclasses.replace(self.spec, n_action_steps=steps)
 
     @property
     def camera_size(self) -> tuple[int, int] | None:
