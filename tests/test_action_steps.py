@@ -11,7 +11,7 @@ from vita_bench.cli import main
 from vita_bench.errors import UsageError
 from vita_bench.evaluation import evaluate
 from vita_bench.evaluation.evaluate import sample_observation
-from vita_bench.leaderboard.aggregate import leaderboard
+from vita_bench.leaderboard.aggregate import compact, leaderboard
 from vita_bench.leaderboard.results import read_results
 from vita_bench.runspec import EvalProtocol
 from vita_bench.training.checkpoint import Checkpoint
@@ -48,6 +48,9 @@ def test_eval_records_the_steps_in_its_row_and_never_merges_two_of_them(vita_che
     rows = read_results("results/results.csv")
     assert rows.action_steps.tolist() == [8, 12] and rows.protocol_id.nunique() == 2
     assert sorted(leaderboard(rows).action_steps) == [8, 12]
+    assert sorted(compact(leaderboard(rows))["action steps"]) == ["12", "8"]  # the printed table tells them apart
+    older = rows.assign(action_steps=float("nan")).iloc[:1]  # a row from before the column
+    assert compact(leaderboard(older))["action steps"].tolist() == ["default"]
     before = open("results/results.csv", "rb").read()
     capsys.readouterr()
     assert main([*flags, "--action-steps", "20"]) == 2

@@ -116,6 +116,7 @@ COMPACT = {
     "success_rate_mean": "success", "success_rate_std": "std", "success_ci_low": "ci low",
     "success_ci_high": "ci high", "success_ci_method": "interval", "metric_name": "metric",
     "metric_mean_mean": "metric mean", "latency_ms_median_mean": "latency ms", "device": "device", "precision": "precision",
+    "runtime": "runtime", "action_steps": "action steps",
 }
 
 
@@ -126,4 +127,6 @@ def compact(table: pd.DataFrame) -> pd.DataFrame:
     extra.update({c: c.replace("_success_mean", "").replace("_success_std", " std")
                   for c in ("paper_success_mean", "paper_success_std") if c in table})
     names = {**COMPACT, "select": "select", **extra}
+    if "action_steps" in table:  # whole numbers; a row from before the column ran the policy's own count
+        table = table.assign(action_steps=[str(int(v)) if pd.notna(v) else "default" for v in table["action_steps"]])
     return table[[c for c in names if c in table]].rename(columns=names)
