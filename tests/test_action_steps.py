@@ -48,7 +48,8 @@ def test_eval_records_the_steps_in_its_row_and_never_merges_two_of_them(vita_che
     rows = read_results("results/results.csv")
     assert rows.action_steps.tolist() == [8, 12] and rows.protocol_id.nunique() == 2
     assert sorted(leaderboard(rows).action_steps) == [8, 12]
-    assert sorted(compact(leaderboard(rows))["action steps"]) == ["12", "8"]  # the printed table tells them apart
+    printed = compact(leaderboard(rows))  # the printed table tells the protocols apart
+    assert sorted(printed["action steps"]) == ["12", "8"] and printed["eval seed"].tolist() == [100000, 100000]
     older = rows.assign(action_steps=float("nan")).iloc[:1]  # a row from before the column
     assert compact(leaderboard(older))["action steps"].tolist() == ["default"]
     before = open("results/results.csv", "rb").read()

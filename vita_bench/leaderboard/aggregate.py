@@ -112,7 +112,7 @@ def leaderboard(results: pd.DataFrame, select: str = "last", time_to: float | No
 COMPACT = {
     "task": "task", "policy": "policy", "origin": "origin", "variant": "variant", "obs_mode": "obs",
     "preset": "preset",
-    "overrides": "overrides", "steps": "steps", "seeds": "seeds", "episodes_per_seed": "episodes",
+    "overrides": "overrides", "steps": "steps", "seeds": "seeds", "episodes_per_seed": "episodes", "eval_seed": "eval seed",
     "success_rate_mean": "success", "success_rate_std": "std", "success_ci_low": "ci low",
     "success_ci_high": "ci high", "success_ci_method": "interval", "metric_name": "metric",
     "metric_mean_mean": "metric mean", "latency_ms_median_mean": "latency ms", "device": "device", "precision": "precision",
