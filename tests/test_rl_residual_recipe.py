@@ -299,10 +299,10 @@ def test_recipe_keys_need_a_residual_and_an_off_policy_algorithm(workdir, capsys
     assert "give --residual-over" in one_error_line(capsys)
     assert main(["rl", "--algo", "ppo", "--task", "PushT", "--residual-over", str(vita_checkpoint),
                  "--set", "critic_warmup=10", *QUICK]) == 2
-    assert "valid: sac, td3, ddpg" in one_error_line(capsys)
+    assert "valid: sac, td3 (got --algo ppo)" in one_error_line(capsys)
     assert main(["rl", "--algo", "sac", "--task", "PushT", "--residual-over", str(vita_checkpoint),
                  "--set", "actor_anchor=0.4", *QUICK]) == 2
-    assert "valid: td3, ddpg (got --algo sac)" in one_error_line(capsys)
+    assert "valid: td3 (got --algo sac)" in one_error_line(capsys)
     assert main(["rl", "--algo", "sac", "--task", "PushT", "--residual-over", str(vita_checkpoint),
                  "--demos-path", str(pusht_store_path), *QUICK]) == 2
     assert "give --set demo_episodes=N" in one_error_line(capsys)

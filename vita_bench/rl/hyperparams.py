@@ -260,8 +260,13 @@ def check_residual_use(algo: str, overrides: dict[str, Any], residual: bool, off
         raise UsageError(f"{', '.join(given)}: hyperparameters of residual runs; give --residual-over CHECKPOINT")
     off = [k for k in ("exploration_ramp", "demo_episodes", "critic_warmup") if overrides.get(k)]
     if off and algo not in off_policy:
-        raise UsageError(f"{', '.join(off)} need an off-policy algorithm; valid: {', '.join(off_policy)} "
+        raise UsageError(f"{', '.join(off)} need an off-policy algorithm; valid: {_shipped(off_policy)} "
                          f"(got --algo {algo})")
     if overrides.get("actor_anchor") and algo not in ANCHORED:
-        raise UsageError(f"actor_anchor reshapes the actor loss of {' and '.join(ANCHORED)}; valid: "
-                         f"{', '.join(ANCHORED)} (got --algo {algo})")
+        raise UsageError(f"actor_anchor reshapes TD3's and DDPG's actor loss; valid: {_shipped(ANCHORED)} "
+                         f"(got --algo {algo})")
+
+
+def _shipped(algos: tuple[str, ...]) -> str:
+    """Those of ``algos`` that ``--algo`` takes (DDPG has no hyperparameter table)."""
+    return ", ".join(a for a in algos if a in RL_ALGOS)
