@@ -17,7 +17,7 @@ import dataclasses
 import hashlib
 import json
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 from vita_bench.errors import UsageError
 
@@ -240,11 +240,14 @@ class EvalProtocol:
         if self.action_steps is not None and (isinstance(self.action_steps, bool) or self.action_steps < 1):
             raise UsageError(f"--action-steps must be at least 1, got {self.action_steps}")
 
+    LATER_FIELDS: ClassVar[dict[str, Any]] = {"runtime": "eager", "action_steps": None}
+    """Fields added after the first version, with their defaults: a protocol at a field's default keeps
+    the id it had before the field existed."""
+
     @property
     def protocol_id(self) -> str:
         fields = dataclasses.asdict(self)
-        if self.runtime == "eager":  # the runtime came later: eager protocols keep the ids they had
-            del fields["runtime"]
-        if self.action_steps is None:  # as did the action steps
-            del fields["action_steps"]
+        for name, default in self.LATER_FIELDS.items():
+            if fields[name] == default:
+                del fields[name]
         return short_hash(fields, 8)
