@@ -71,8 +71,15 @@ def print_measurements(row) -> None:
           f"({row.params_head / 1e6:.2f} M without the observation encoder)")
 
 
-def print_row(row) -> None:
+def print_result(result) -> None:
+    """An evaluation's summary line, and how many of its episodes the physics cut short."""
+    row = result.row
     metric = f", mean {row.metric_name} {row.metric_mean:.3f}" if row.metric_name else ""
     print(f"{row.task} / {row.policy} ({row.obs_mode} obs, run {row.run_id}, seed {row.seed}, "
           f"{row.checkpoint_step} steps): success {row.success_rate:.0%} over {row.episodes} episodes "
           f"(95% CI {row.success_ci_low:.0%}-{row.success_ci_high:.0%}){metric}")
+    if result.unstable_episodes:
+        seeds = [result.episodes[k].seed for k in result.unstable_episodes]
+        shown = ", ".join(map(str, seeds[:10])) + (", ..." if len(seeds) > 10 else "")
+        print(f"{len(result.unstable_episodes)} of {row.episodes} episodes ended early: MuJoCo found the physics "
+              f"unstable and reset it (seeds {shown}); they count as they stood")

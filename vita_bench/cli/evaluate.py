@@ -9,7 +9,7 @@ from vita_bench.cli.context import (
     execution_from_args,
     plan_from_args,
     print_measurements,
-    print_row,
+    print_result,
     train_options_from_args,
     video_request_from_args,
     workspace_from_args,
@@ -117,7 +117,7 @@ def cmd_eval(args) -> int:
         result = pipeline.evaluate(checkpoint, protocol, execution, recorder)
         path, outputs = pipeline.record(result, workspace.results, recorder.finish() if recorder else [])
     row = result.row
-    print_row(row)
+    print_result(result)
     print_measurements(row)
     print(f"appended to {path} (episodes in {episodes_path(path)}); eval_info.json"
           + (" and videos" if videos else "") + f" in {outputs}")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from vita_bench.cli.context import print_measurements, print_row, workspace_from_args
+from vita_bench.cli.context import print_measurements, print_result, workspace_from_args
 from vita_bench.cli.options import (
     DEFAULT_DATA,
     DEFAULT_RESULTS,
@@ -32,7 +32,7 @@ def cmd_rl(args) -> int:
     checkpoint = pipeline.ensure_checkpoint(run, workspace, TrainOptions(), execution)
     evaluated = pipeline.evaluate(checkpoint, protocol, execution)
     path, outputs = pipeline.record(evaluated, workspace.results)
-    print_row(evaluated.row)
+    print_result(evaluated)
     print_measurements(evaluated.row)
     print(f"appended to {path}; eval_info.json in {outputs}")
     return 0

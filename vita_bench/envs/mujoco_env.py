@@ -4,8 +4,14 @@
 per control tick, runs the seeded reset (``mj_resetData``, the task's :meth:`reset_model`,
 ``mj_forward``), writes whole states (:meth:`set_state`) and renders its cameras
 (:class:`~vita_bench.envs.cameras.CameraObservations`).  A subclass supplies what is specific
-to it: :meth:`reset_model`, :meth:`observe`, :meth:`evaluate` and ``step``.  The shape follows
-Gymnasium's ``MujocoEnv``; Robomimic is left out (robosuite owns its simulation).
+to it: :meth:`reset_model`, :meth:`observe`, :meth:`evaluate` and ``step``, which returns through
+:meth:`step_result`.  The shape follows Gymnasium's ``MujocoEnv``; Robomimic is left out
+(robosuite owns its simulation).
+
+When a position, velocity or acceleration blows up (``Nan, Inf or huge value in QACC``), MuJoCo
+resets the whole simulation to the model's rest pose and goes on stepping; what follows is no
+longer the episode that was started. :meth:`step_result` therefore ends such an episode
+(``truncated``) and says so in ``info["physics_unstable"]``; the evaluator counts those episodes.
 """
 
 from __future__ import annotations
@@ -18,6 +24,11 @@ import numpy as np
 
 from vita_bench.envs.cameras import CameraObservations
 from vita_bench.envs.validation import check_action, check_reset_options, check_vector
+
+# The warnings whose check calls mj_resetData inside mj_step (their counts restart at each reset).
+SIMULATION_RESET_WARNINGS = (
+    mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL, mujoco.mjtWarning.mjWARN_BADQACC,
+)
 
 
 class MujocoEnv(CameraObservations, gym.Env):
@@ -72,7 +83,17 @@ class MujocoEnv(CameraObservations, gym.Env):
         mujoco.mj_resetData(self.model, self.data)
         self.reset_model()
         mujoco.mj_forward(self.model, self.data)
-        return self.observe(), self.evaluate()
+        return self.observe(), {**self.evaluate(), "physics_unstable": False}
+
+    @property
+    def physics_unstable(self) -> bool:
+        """Whether MuJoCo has reset the simulation for instability since this episode's reset."""
+        return any(self.data.warning[w].number for w in SIMULATION_RESET_WARNINGS)
+
+    def step_result(self, reward: float, terminated: bool, info: dict[str, Any]):
+        """``step``'s five-tuple; an episode whose physics went unstable is truncated there."""
+        unstable = self.physics_unstable
+        return self.observe(), reward, terminated, unstable, {**info, "physics_unstable": unstable}
 
     def checked_action(self, action: Any) -> np.ndarray:
         """``action`` as float64 after the shape and finiteness checks (``ValueError`` otherwise)."""

@@ -37,6 +37,7 @@ def eval_info(result: EvalResult, video_paths: list[str] = ()) -> dict:
         entry = {"episode_ix": e.episode, "seed": e.seed, "success": e.success, "length": e.length}
         if e.metric_name:
             entry[f"max_{e.metric_name}"] = e.metric
+        entry["physics_unstable"] = e.episode in result.unstable_episodes
         per_episode.append(entry)
     aggregated = {
         "pc_success": 100.0 * row.success_rate,
@@ -45,6 +46,7 @@ def eval_info(result: EvalResult, video_paths: list[str] = ()) -> dict:
         "avg_length": row.mean_episode_length,
         "eval_s": row.rollout_seconds,
         "eval_ep_s": row.rollout_seconds / max(row.episodes, 1),
+        "n_physics_unstable": len(result.unstable_episodes),
     }
     if row.metric_name:
         aggregated[f"avg_max_{row.metric_name}"] = row.metric_mean

@@ -6,7 +6,7 @@ import hashlib
 import platform
 import time
 import uuid
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -61,6 +61,8 @@ def versions() -> dict[str, str]:
 class EvalResult:
     row: ResultRow
     episodes: list[EpisodeRow]
+    unstable_episodes: list[int] = field(default_factory=list)
+    """Episodes (their index) the environment truncated because its physics went unstable."""
 
 
 def file_sha256(path: Path, length: int = 16) -> str:
@@ -142,4 +144,4 @@ def evaluate_checkpoint(
                    metric_name=metric, metric=result.metrics[metric][k] if metric else None)
         for k, (seed, ok, length) in enumerate(zip(result.seeds, result.successes, result.lengths))
     ]
-    return EvalResult(row, episodes)
+    return EvalResult(row, episodes, [k for k, bad in enumerate(result.unstable) if bad])

@@ -39,6 +39,8 @@ class RolloutResult:
     metrics: dict[str, list[float]] = field(default_factory=dict)
     """Per-episode maximum of each of the task's ``extra_metrics``."""
     lengths: list[int] = field(default_factory=list)
+    unstable: list[bool] = field(default_factory=list)
+    """Per episode: whether its physics went unstable and the environment truncated it there."""
 
     @property
     def n(self) -> int:
@@ -119,6 +121,7 @@ def run_episodes(
     successes = [False] * n_episodes
     metrics = {m: [0.0] * n_episodes for m in spec.extra_metrics}
     lengths = [0] * n_episodes
+    unstable = [False] * n_episodes
     idle_seed = seed + n_episodes  # slots with no episode left replay a throwaway episode
 
     def assign(mask: np.ndarray) -> dict:
@@ -161,6 +164,8 @@ def run_episodes(
                 successes[ep] = successes[ep] or bool(info["is_success"][i])
                 for m in metrics:
                     metrics[m][ep] = max(metrics[m][ep], float(info[m][i]))
+                if "physics_unstable" in info:
+                    unstable[ep] = unstable[ep] or bool(info["physics_unstable"][i])
                 if terminated[i] or truncated[i]:
                     done[i] = True
                     finished += 1
@@ -175,4 +180,4 @@ def run_episodes(
     finally:
         bar.close()
         envs.close()
-    return RolloutResult(seeds, successes, metrics, lengths)
+    return RolloutResult(seeds, successes, metrics, lengths, unstable)

@@ -245,7 +245,7 @@ class AVAlohaEnv(MujocoEnv):
             self.do_simulation(self.action_to_ctrl(prev + (a - prev) * (k / self.n_ctrl)))
         self._prev_action = a
         info = self.evaluate()
-        return self.observe(), float(self.stage), info["is_success"], False, info
+        return self.step_result(float(self.stage), info["is_success"], info)
 
 
 class CubeTransferEnv(AVAlohaEnv):

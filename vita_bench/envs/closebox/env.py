@@ -130,4 +130,4 @@ class CloseBoxEnv(MujocoEnv):
         self.do_simulation(action)
         info = self.evaluate()
         success = info["is_success"]
-        return self.observe(), float(success), success, False, info
+        return self.step_result(float(success), success, info)
