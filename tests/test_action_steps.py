@@ -57,3 +57,14 @@ def test_eval_records_the_steps_in_its_row_and_never_merges_two_of_them(vita_che
     assert main([*flags, "--action-steps", "20"]) == 2
     assert "valid: 1 to 16" in one_error_line(capsys)
     assert open("results/results.csv", "rb").read() == before  # nothing written, nothing lost
+
+
+def test_a_row_at_another_k_carries_no_best_periodic_rate_of_the_policys_own_k(vita_checkpoint, tmp_path, monkeypatch):
+    monkeypatch.setattr(evaluate, "LATENCY_CALLS", 3)
+    ckpt = Checkpoint.load(vita_checkpoint)
+    ckpt.best_success, ckpt.best_episodes, ckpt.best_step = 0.5, 2, 2  # as if periodic evaluations had run (at K = 8)
+    path = ckpt.save(tmp_path / "last.pt")
+    rows = {k: evaluate.evaluate_checkpoint(path, EvalProtocol(episodes=1, action_steps=k), num_envs=1,
+                                            vectorization="sync", progress=False).row for k in (None, 8, 12)}
+    assert [(rows[k].best_success_rate, rows[k].best_success_step) for k in (None, 8)] == [(0.5, 2), (0.5, 2)]
+    assert (rows[12].best_success_rate, rows[12].best_success_episodes, rows[12].best_success_step) == (None, None, None)

@@ -98,8 +98,12 @@ def evaluate_checkpoint(
     sha256 = file_sha256(checkpoint)
     runner = apply_inference(ckpt.build_runner().to(device), protocol.precision, protocol.runtime,
                              ExportCache.beside(checkpoint, sha256))
+    periodic_steps = runner.spec.n_action_steps  # what training's periodic evaluations executed
     if protocol.action_steps is not None:
         runner.set_action_steps(protocol.action_steps)
+    # Training's best periodic rate belongs to this row only if it was measured under the same K.
+    best_rate, best_episodes, best_step = ((ckpt.best_success, ckpt.best_episodes or None, ckpt.best_step)
+                                           if runner.spec.n_action_steps == periodic_steps else (None, None, None))
     spec = get_task(run.task)
     t0 = time.perf_counter()
     with compute_threads(device):
@@ -127,8 +131,7 @@ def evaluate_checkpoint(
         envs=min(num_envs, protocol.episodes), vectorization=vectorization, batch_inference=batch_inference,
         checkpoint=str(checkpoint.resolve()), checkpoint_sha256=sha256, checkpoint_step=ckpt.step,  # found from any cwd
         successes=successes, success_rate=successes / result.n, success_ci_low=low, success_ci_high=high,
-        best_success_rate=ckpt.best_success, best_success_episodes=ckpt.best_episodes or None,
-        best_success_step=ckpt.best_step,
+        best_success_rate=best_rate, best_success_episodes=best_episodes, best_success_step=best_step,
         metric_name=metric, metric_mean=float(np.mean(result.metrics[metric])) if metric else None,
         mean_episode_length=float(np.mean(result.lengths)), rollout_seconds=rollout_s,
         latency_ms_median=eff.latency_ms_median, latency_ms_p90=eff.latency_ms_p90,
