@@ -36,6 +36,11 @@ CONTROL_DT = 0.04
 PHYSICS_DT = 0.002
 SUBSTEPS = 20
 DEFAULT_FPS = 25.0 / 3.0
+FALLEN_Z = -0.25
+"""A task object whose body origin is this far below the table top (z = 0) has fallen off the
+table. The scene has no floor (as the reference's), so it falls for ever: the episode is lost and
+ends there (``terminated``, ``info["object_fell"]``), before the spinning free fall makes the
+integrator diverge ("Nan, Inf or huge value in QACC")."""
 
 SIDES = ("left", "right")
 ARM = {"left": slice(0, 6), "right": slice(7, 13)}
@@ -116,6 +121,7 @@ class AVAlohaEnv(MujocoEnv):
         self.object_qadr = np.concatenate(
             [np.arange(qadr(j), qadr(j) + 7) for j in task.object_joints]
         ) if task.object_joints else np.zeros(0, int)
+        self._object_z_qadr = np.array([qadr(j) + 2 for j in task.object_joints], int)
 
         lo = m.actuator_ctrlrange[:, 0].copy()
         hi = m.actuator_ctrlrange[:, 1].copy()
@@ -236,6 +242,7 @@ class AVAlohaEnv(MujocoEnv):
             "is_success": bool(self.stage == self.task.max_stage),
             "stage": int(self.stage),
             "max_reward": int(self.task.max_stage),
+            "object_fell": bool(np.any(self.data.qpos[self._object_z_qadr] < FALLEN_Z)),
         }
 
     def step(self, action):
@@ -245,7 +252,7 @@ class AVAlohaEnv(MujocoEnv):
             self.do_simulation(self.action_to_ctrl(prev + (a - prev) * (k / self.n_ctrl)))
         self._prev_action = a
         info = self.evaluate()
-        return self.step_result(float(self.stage), info["is_success"], info)
+        return self.step_result(float(self.stage), info["is_success"] or info["object_fell"], info)
 
 
 class CubeTransferEnv(AVAlohaEnv):

@@ -1,7 +1,9 @@
-"""An episode whose physics blows up ends there, flagged, and the evaluator counts it.
+"""Episodes that are lost end there: an AV-ALOHA object fallen off the table, and physics that blew up.
 
-MuJoCo resets the whole simulation when a velocity or acceleration becomes huge and then steps on
-from the rest pose, so without the check an episode would silently continue as another one.
+The AV-ALOHA scene has no floor, so a dropped object falls for ever (and its spinning fall ends in a
+diverging integrator). MuJoCo resets the whole simulation when a velocity or acceleration becomes
+huge and then steps on from the rest pose, so without the check an episode would silently continue
+as another one; the evaluator counts those.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import pytest  # noqa: E402
 pytest.importorskip("mujoco")
 
 from vita_bench.cli.context import print_result  # noqa: E402
-from vita_bench.envs.av_aloha.env import ThreadNeedleEnv  # noqa: E402
+from vita_bench.envs.av_aloha.env import FALLEN_Z, PourTestTubeEnv, ThreadNeedleEnv  # noqa: E402
 from vita_bench.envs.closebox.env import CloseBoxEnv  # noqa: E402
 from vita_bench.envs.mujoco_env import MujocoEnv  # noqa: E402
 from vita_bench.envs.mujoco_log import MujocoWarning  # noqa: E402
@@ -49,6 +51,23 @@ def test_blown_up_physics_truncates_the_episode(cls):
         assert info["physics_unstable"] is False
         *_, truncated, info = env.step(_hold(env))
         assert (truncated, info["physics_unstable"]) == (False, False)
+    finally:
+        env.close()
+
+
+@pytest.mark.parametrize("cls, joint", [(ThreadNeedleEnv, "needle_joint"), (PourTestTubeEnv, "ball_joint")])
+def test_an_object_fallen_off_the_table_ends_the_episode(cls, joint):
+    env = cls(render_pixels=False)
+    try:
+        _, info = env.reset(seed=0)
+        assert info["object_fell"] is False
+        *_, terminated, _, info = env.step(_hold(env))
+        assert (terminated, info["object_fell"]) == (False, False)
+        env.place_body(joint, 0.8, 0.0, FALLEN_Z - 0.05)  # past the table's edge (x 0.61), below it
+        env.set_state(env.data.qpos.copy())
+        *_, terminated, truncated, info = env.step(_hold(env))
+        assert terminated is True and truncated is False
+        assert info["object_fell"] is True and info["is_success"] is False
     finally:
         env.close()
 
