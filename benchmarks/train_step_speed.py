@@ -18,7 +18,9 @@ at batch 2 and ``--paper-batch`` and extrapolated to its batch; those rows say s
 
 With ``--obs state`` the store holds no frames and the policy trains on state observations.
 ``--compile on`` wraps the policy's ``compute_loss`` in ``torch.compile`` (the first steps compile
-it; their seconds are printed as ``compile s`` and not counted in the step time).
+it; their seconds are printed as ``compile s`` and not counted in the step time). It computes
+the eager step's losses (``tests/test_train_step_speed.py``, with inductor's random numbers
+drawn from eager's generator).
 
 Run it with nothing else on the machine: the figures are wall-clock times.
 """
@@ -63,22 +65,43 @@ def random_store(task: str, image_size: tuple[int, int] | None) -> EpisodeStore:
     return EpisodeStore.from_episodes(episodes, attrs={"stats": identity_stats(task)})
 
 
+def training_setup(task: str, policy: str, recipe: str, obs: str, compiled: bool,
+                   overrides: dict[str, str] | None = None):
+    """(run, camera size, runner in training mode, sampler, optimizer, the loss function to step)."""
+    run = plan_run(task, policy, obs, None if recipe == "paper" else recipe, overrides=overrides)
+    size = camera_size(task, run.config) if obs == "image" else None
+    store = random_store(task, size)
+    runner = build_runner(policy, task, obs, store.attrs["stats"], config=run.config)
+    sampler = WindowSampler(store, obs, runner.spec.horizon, runner.spec.n_action_steps)
+    runner.train()
+    loss_of = torch.compile(runner.policy.compute_loss) if compiled else runner.policy.compute_loss
+    return run, size, runner, sampler, make_optimizer(runner.policy), loss_of
+
+
+def loss_curve(task: str, policy: str, obs: str, steps: int, rows: int, compiled: bool,
+               overrides: dict[str, str] | None = None) -> list[float]:
+    """The losses of ``steps`` optimizer steps at batch ``rows`` of the ``cpu`` recipe, from torch seed 0."""
+    torch.manual_seed(0)
+    _, _, runner, sampler, optimizer, loss_of = training_setup(task, policy, "cpu", obs, compiled, overrides)
+    losses = []
+    for step in range(steps):
+        loss, _ = loss_of(runner.training_batch(sampler.batch_at(step, rows, seed=0)))
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        losses.append(loss.item())
+    return losses
+
+
 def time_steps(task: str, policy: str, recipe: str, threads: int, precision: str, steps: int,
                batch: int | None, obs: str = "image", compiled: bool = False,
                overrides: dict[str, str] | None = None) -> dict:
     """One row: ``steps`` timed optimizer steps at the run's batch, or (``batch`` given) at batch 2
     and ``batch``, extrapolated to the run's batch (:func:`vita_bench.recipes.extrapolate`).
     ``overrides``: config settings on top of the recipe (``--set``'s)."""
-    run = plan_run(task, policy, obs, None if recipe == "paper" else recipe, overrides=overrides)
-    size = camera_size(task, run.config) if obs == "image" else None
-    store = random_store(task, size)
-    runner = build_runner(policy, task, obs, store.attrs["stats"], config=run.config)
-    sampler = WindowSampler(store, obs, runner.spec.horizon, runner.spec.n_action_steps)
-    optimizer = make_optimizer(runner.policy)
+    run, size, runner, sampler, optimizer, loss_of = training_setup(task, policy, recipe, obs, compiled, overrides)
     autocast = (torch.autocast("cpu", dtype=torch.bfloat16) if precision == "bf16" else contextlib.nullcontext())
     torch.set_num_threads(threads)
-    runner.train()
-    loss_of = torch.compile(runner.policy.compute_loss) if compiled else runner.policy.compute_loss
     compile_s = 0.0
 
     def timed(rows: int) -> tuple[float, float]:
