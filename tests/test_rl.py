@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import gymnasium as gym
 import numpy as np
 import pandas as pd
@@ -9,6 +11,7 @@ import pytest
 from helpers.cli import one_error_line
 
 from vita_bench.cli import main
+from vita_bench.envs import get_task
 from vita_bench.envs.dense_rewards import SuccessHold
 from vita_bench.errors import UsageError
 from vita_bench.rl.hyperparams import resolve
@@ -108,3 +111,15 @@ def test_success_hold_pays_the_success_steps_reward_over_one_minus_gamma():
 def test_bad_rl_input_is_one_line(workdir, capsys, algo, extra, message):
     assert main(["rl", "--algo", algo, "--task", "PushT", *extra, *QUICK]) == 2
     assert message in one_error_line(capsys)
+
+
+def test_rl_runs_carry_the_environments_revision_and_revision_zero_keeps_old_ids():
+    from vita_bench.runspec import RLSpec, RunSpec
+
+    pusht, needle = plan_rl("PushT", "sac", "state", 0).spec, plan_rl("ThreadNeedle", "sac", "state", 0).spec
+    assert pusht.rl.env_revision == 0 and "env_revision" not in pusht.to_dict()["rl"]  # the id it had before
+    assert needle.rl.env_revision == get_task("ThreadNeedle").env_revision == 1
+    assert needle.to_dict()["rl"]["env_revision"] == 1 and "env revision 1" in needle.rl.describe()
+    assert RunSpec.from_dict(needle.to_dict()) == needle
+    older = dataclasses.replace(needle, rl=dataclasses.replace(needle.rl, env_revision=0))
+    assert older.run_id != needle.run_id and RLSpec(**older.to_dict()["rl"]) == older.rl

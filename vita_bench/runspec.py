@@ -80,6 +80,8 @@ class RLSpec:
     """A residual run: the base checkpoint's run id."""
     base_sha256: str = ""
     """A residual run: first 16 hex digits of the base checkpoint file's SHA-256."""
+    env_revision: int = 0
+    """The task's :attr:`~vita_bench.envs.spec.TaskSpec.env_revision` the run trained in."""
 
     def __post_init__(self) -> None:
         if self.source not in RL_SOURCES:
@@ -90,14 +92,18 @@ class RLSpec:
     def describe(self) -> str:
         return f"{self.algo} {self.source}" + (f" (file {self.model_sha256})" if self.model_sha256 else "") + \
             (f" over {self.base_policy} run {self.base_run_id} (file {self.base_sha256})" if self.base_run_id else "") + \
-            (f", reward {self.reward}" if self.reward != "env" else "")
+            (f", reward {self.reward}" if self.reward != "env" else "") + \
+            (f", env revision {self.env_revision}" if self.env_revision else "")
 
     def to_dict(self) -> dict[str, Any]:
-        """The identity; a run without a base keeps the identity (and run_id) it had before residual runs."""
+        """The identity; a run without a base keeps the identity (and run_id) it had before residual
+        runs, and one in an environment at revision 0 the one it had before revisions."""
         out = dataclasses.asdict(self)
         if not self.base_run_id:
             for key in ("base_policy", "base_run_id", "base_sha256"):
                 del out[key]
+        if not self.env_revision:
+            del out["env_revision"]
         return out
 
 

@@ -87,6 +87,11 @@ class TaskSpec:
     scene_cameras: tuple[str, ...] = ()
     """Every camera of the scene, in the model's order (``demos --cameras all``); empty: ``camera`` only."""
     env_kwargs: dict[str, Any] = field(default_factory=dict)
+    env_revision: int = 0
+    """Revision of the environment's episode rules, bumped by a change that alters what an RL run
+    trains on (rewards, where episodes end) but neither the demos nor the success measured. RL runs
+    carry it in their identity (revision 0 is left out, so their older ids stand); imitation runs
+    train on the same demos, so theirs do not."""
 
     def __post_init__(self) -> None:
         ref = self.action_reference

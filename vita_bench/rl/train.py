@@ -123,9 +123,10 @@ def plan_rl(task: str, algo: str, obs_mode: str = "state", seed: int = 42,
         activation=kwargs.get("activation_fn", ""),
         clip_obs=float(normalize.get("clip_obs", 10.0)) if normalize is not None and normalize.get("norm_obs", True)
         else None, residual_scale=float(hp.values.get("residual_scale", SB3Config.residual_scale)))
-    rl = RLSpec(algo=algo, source="trained", hyperparameters=hp.identity, reward=hp.reward) if base is None else \
-        RLSpec(algo=algo, source="residual", hyperparameters=hp.identity, reward=hp.reward,
-               base_policy=base.checkpoint.run.policy, base_run_id=base.checkpoint.run.run_id, base_sha256=base.sha256)
+    trained = dict(algo=algo, hyperparameters=hp.identity, reward=hp.reward, env_revision=get_task(task).env_revision)
+    rl = RLSpec(source="trained", **trained) if base is None else \
+        RLSpec(source="residual", **trained, base_policy=base.checkpoint.run.policy,
+               base_run_id=base.checkpoint.run.run_id, base_sha256=base.sha256)
     spec = RunSpec(task=task, policy="sb3", variant="default", obs_mode=obs_mode, preset=None,
                    overrides=canonical_overrides(SB3Config, None, config), seed=seed, steps=hp.n_timesteps,
                    batch_size=int(hp.values.get("batch_size", _default(algo, "batch_size"))), demos=None, rl=rl)

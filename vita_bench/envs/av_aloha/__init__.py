@@ -52,6 +52,8 @@ _COMMON = dict(
     cpu_image_recipe=CpuRecipe(steps=16000, batch_size=128, settings=(
         ("trunk_pretrain_steps", "3000"), ("frozen_backbone", "true"), ("action_frame", "relative"))),
     extra_metrics=("stage",),
+    # 1: an object fallen off the table ends the episode; physics that MuJoCo reset truncates it
+    env_revision=1,
 )
 
 # name, environment-state size (7 per free object), the paper's demo count

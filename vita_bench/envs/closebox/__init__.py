@@ -25,4 +25,5 @@ CLOSEBOX = TaskSpec(
     # the privileged trunk: 100% on 200 episodes in 13.5 minutes end to end on a 2-core EPYC
     # (docs/results/2026-12-17-image-pretrained.md)
     cpu_image_recipe=CpuRecipe(steps=4000, batch_size=CPU_IMAGE_BATCH_SIZE, settings=PRIVILEGED_TRUNK),
+    env_revision=1,  # 1: physics that MuJoCo reset truncates the episode
 )
