@@ -60,6 +60,12 @@ class DemoSpec:
             raise UsageError(f"demo seed must be in [0, 2**32), got {self.seed}")
 
 
+def without_later_defaults(fields: dict[str, Any], later: dict[str, Any]) -> dict[str, Any]:
+    """``fields`` without the ``later`` ones (added to an identity after its first version) that are
+    at their default, so that an identity at those defaults keeps the id it had before them."""
+    return {name: value for name, value in fields.items() if name not in later or value != later[name]}
+
+
 @dataclass(frozen=True)
 class RLSpec:
     """What a reinforcement-learning run (or an imported RL model) is, in place of a demo set."""
@@ -95,15 +101,16 @@ class RLSpec:
             (f", reward {self.reward}" if self.reward != "env" else "") + \
             (f", env revision {self.env_revision}" if self.env_revision else "")
 
+    LATER_FIELDS: ClassVar[dict[str, Any]] = {"env_revision": 0}
+    """Fields added after the first version, with their defaults (:func:`without_later_defaults`)."""
+
     def to_dict(self) -> dict[str, Any]:
         """The identity; a run without a base keeps the identity (and run_id) it had before residual
         runs, and one in an environment at revision 0 the one it had before revisions."""
-        out = dataclasses.asdict(self)
+        out = without_later_defaults(dataclasses.asdict(self), self.LATER_FIELDS)
         if not self.base_run_id:
             for key in ("base_policy", "base_run_id", "base_sha256"):
                 del out[key]
-        if not self.env_revision:
-            del out["env_revision"]
         return out
 
 
@@ -252,8 +259,4 @@ class EvalProtocol:
 
     @property
     def protocol_id(self) -> str:
-        fields = dataclasses.asdict(self)
-        for name, default in self.LATER_FIELDS.items():
-            if fields[name] == default:
-                del fields[name]
-        return short_hash(fields, 8)
+        return short_hash(without_later_defaults(dataclasses.asdict(self), self.LATER_FIELDS), 8)

@@ -121,7 +121,7 @@ class AVAlohaEnv(MujocoEnv):
         self.object_qadr = np.concatenate(
             [np.arange(qadr(j), qadr(j) + 7) for j in task.object_joints]
         ) if task.object_joints else np.zeros(0, int)
-        self._object_z_qadr = np.array([qadr(j) + 2 for j in task.object_joints], int)
+        self._object_z_qadr = self.object_qadr[2::7]  # each free joint's qpos is (x, y, z, quaternion)
 
         lo = m.actuator_ctrlrange[:, 0].copy()
         hi = m.actuator_ctrlrange[:, 1].copy()
